@@ -38,12 +38,13 @@ def write_encoded(path, array, extension):
     Encoding happens in memory first, so the format follows `extension`, not
     the name of `path`, and a failed encode leaves no file behind.
     """
+    failure = f"{path}: cannot encode a {array.dtype} {array.shape} image as {extension!r}"
     try:
         ok, encoded = cv2.imencode(extension, array)
     except cv2.error as error:
-        raise FormatError(f"{path}: cannot encode a {array.dtype} {array.shape} image as {extension!r}: {error}") from None
+        raise FormatError(f"{failure}: {error}") from None
     if not ok:
-        raise FormatError(f"{path}: cannot encode a {array.dtype} {array.shape} image as {extension!r}")
+        raise FormatError(failure)
     with atomic_open(os.fspath(path), "wb") as f:
         f.write(encoded.tobytes())
 
@@ -78,7 +79,9 @@ def write_image(path, image):
     """
     image = np.asarray(image)
     if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)) or 0 in image.shape:
-        raise FormatError(f"{path}: expected an image of shape (height, width, 3) or (height, width), got {image.shape}")
+        raise FormatError(
+            f"{path}: expected an image of shape (height, width, 3) or (height, width), got {image.shape}"
+        )
     if np.issubdtype(image.dtype, np.floating):
         if not np.all(np.isfinite(image)):
             raise FormatError(f"{path}: image has non-finite values")

@@ -70,7 +70,9 @@ def write_pfm(path, array):
     """
     array = np.asarray(array)
     if not (array.ndim == 2 or (array.ndim == 3 and array.shape[2] == 3)) or 0 in array.shape:
-        raise FormatError(f"{path}: expected an array of shape (height, width) or (height, width, 3), got {array.shape}")
+        raise FormatError(
+            f"{path}: expected an array of shape (height, width) or (height, width, 3), got {array.shape}"
+        )
     if not np.issubdtype(array.dtype, np.floating):
         raise FormatError(f"{path}: expected a floating-point array, got dtype {array.dtype}")
     magic = b"Pf" if array.ndim == 2 else b"PF"
