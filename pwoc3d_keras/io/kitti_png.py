@@ -24,6 +24,7 @@ FLOW_LIMIT = 512.0
 
 
 def _read_uint16(path, channels):
+    """Decode `path`, insisting on uint16 with `channels` channels (OpenCV order)."""
     image = read_unchanged(path)
     shape_ok = image.ndim == 2 if channels == 1 else image.ndim == 3 and image.shape[2] == channels
     if image.dtype != np.uint16 or not shape_ok:
@@ -34,6 +35,7 @@ def _read_uint16(path, channels):
 
 
 def _mask(path, valid, shape, default):
+    """`valid` as bool of `shape`, or `default` when it is None."""
     if valid is None:
         return default
     valid = np.asarray(valid)
@@ -43,6 +45,7 @@ def _mask(path, valid, shape, default):
 
 
 def _float_array(path, array, shape_text, ok):
+    """`array` as float64 after checking that `ok(shape)` holds and the dtype is floating."""
     array = np.asarray(array)
     if not ok(array.shape) or 0 in array.shape:
         raise FormatError(f"{path}: expected {shape_text}, got shape {array.shape}")

@@ -23,6 +23,7 @@ FLOW_KEY = "flow"
 
 
 def _h5py():
+    """Import h5py, or say which extra provides it."""
     try:
         import h5py
     except ImportError as error:
@@ -31,6 +32,7 @@ def _h5py():
 
 
 def _read(path, key, channels):
+    """Read dataset `key` of HDF5 file `path` as float32 of the shape `channels` implies."""
     h5py = _h5py()
     path = os.fspath(path)
     if not os.path.exists(path):
@@ -47,6 +49,7 @@ def _read(path, key, channels):
 
 
 def _write(path, key, array, channels):
+    """Write `array` as gzip-compressed float32 dataset `key` of a new HDF5 file, atomically."""
     array = np.asarray(array)
     if not _shape_ok(array.shape, channels):
         raise FormatError(f"{path}: expected {_shape_text(channels)}, got shape {array.shape}")
@@ -59,12 +62,14 @@ def _write(path, key, array, channels):
 
 
 def _shape_ok(shape, channels):
+    """Whether `shape` is non-empty (height, width), or (height, width, channels) when channels is set."""
     if channels is None:
         return len(shape) == 2 and 0 not in shape
     return len(shape) == 3 and shape[2] == channels and 0 not in shape
 
 
 def _shape_text(channels):
+    """The expected shape, for error messages."""
     return "(height, width)" if channels is None else f"(height, width, {channels})"
 
 
