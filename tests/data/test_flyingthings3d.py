@@ -32,7 +32,8 @@ def _build_sequence(root, letter, n, rng):
             change = rng.uniform(-5, 5, (HEIGHT, WIDTH)).astype(np.float32)
             flow = rng.uniform(-30, 30, (HEIGHT, WIDTH, 3)).astype(np.float32)
             stored["change", direction, frame], stored["flow", direction, frame] = change, flow
-            tb.write_pfm_bytes(root / "disparity_change" / sequence / f"into_{direction}" / "left" / f"{name}.pfm", change)
+            change_folder = root / "disparity_change" / sequence / f"into_{direction}" / "left"
+            tb.write_pfm_bytes(change_folder / f"{name}.pfm", change)
             flow_name = f"OpticalFlowInto{direction.capitalize()}_{name}_L.pfm"
             tb.write_pfm_bytes(root / "optical_flow" / sequence / f"into_{direction}" / "left" / flow_name, flow)
     return stored
