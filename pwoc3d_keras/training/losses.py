@@ -1,0 +1,157 @@
+"""Training losses of PWOC-3D: multi-scale pretraining and robust fine-tuning.
+
+Both losses read the training target of `constants.py`: `y_true` is a float32
+tensor (batch, height, width, 9) with ground truth u, v, d0, d1 in pixels
+(channels 0..3), the validity of each (4..7) and the foreground (8). Each
+returns one value per sample; Keras' default reduction
+("sum_over_batch_size") then averages over the batch.
+"""
+
+import keras
+from keras import ops
+
+from pwoc3d_keras.constants import FLOW_SCALE, MULTISCALE_KEYS, TARGET_CHANNELS
+
+PIXEL_REDUCTIONS = ("mean", "sum")
+
+# Per variant: (weight of each of MULTISCALE_KEYS, i.e. levels 6, 5, 4, 3 and
+# the refined 2; how a level's per-pixel norms are reduced).
+MULTISCALE_VARIANTS = {
+    "authors": ((1.0, 1.0, 1.0, 2.0, 4.0), "mean"),
+    "paper": ((0.005, 0.01, 0.02, 0.08, 0.32), "sum"),
+}
+
+# Exponent and offset of the authors' robust fine-tuning loss.
+ROBUST_EXPONENT = 0.4
+ROBUST_EPSILON = 0.01
+
+
+def _check_target(y_true, loss_name):
+    if y_true.shape[-1] != TARGET_CHANNELS:
+        raise ValueError(
+            f"{loss_name}: y_true must have {TARGET_CHANNELS} channels (gt u, v, d0, d1, "
+            f"their validity, foreground); got shape {tuple(y_true.shape)}"
+        )
+
+
+def _check_estimate(y_pred, loss_name):
+    if y_pred.shape[-1] != 4:
+        raise ValueError(
+            f"{loss_name}: y_pred must have 4 channels (u, v, d0, d1); got shape {tuple(y_pred.shape)}"
+        )
+
+
+def _resize_to(images, reference):
+    """Bilinear resize of `images` to the height and width of `reference`.
+
+    Half-pixel centres, no antialiasing (TF2 `image.resize`, as the authors);
+    values are not rescaled. Both sizes must be static, as `keras.ops.image.resize`
+    requires.
+    """
+    size = tuple(reference.shape[1:3])
+    if tuple(images.shape[1:3]) == size:
+        return images
+    return ops.image.resize(images, size, interpolation="bilinear", antialias=False)
+
+
+def _safe_norm(x):
+    """L2 norm over the last axis whose gradient is 0, not NaN, where x == 0.
+
+    sqrt has an infinite derivative at 0, which a perfect pixel would turn into
+    NaN weights; the inner `where` keeps that branch out of the gradient.
+    """
+    squared = ops.sum(ops.square(x), axis=-1)
+    positive = squared > 0
+    return ops.where(positive, ops.sqrt(ops.where(positive, squared, 1.0)), 0.0)
+
+
+@keras.saving.register_keras_serializable(package="pwoc3d")
+class MultiScaleLevelLoss(keras.losses.Loss):
+    """Pretraining loss of one pyramid level.
+
+    With E (batch, h, w, 4) the level's estimate in units of pixels / 20 and
+    G = resize(y_true[..., 0:4], (h, w)) / 20 (bilinear, values unchanged):
+
+        loss_b = reduce over (h, w) of || G_b - E_b ||_2   (norm over the 4 channels)
+
+    where the reduction is the mean over pixels ("mean", the authors' code) or
+    the sum ("sum", PWC-Net style as in the paper).
+
+    Validity is ignored, as the authors do: FlyingThings3D, their pretraining
+    set, has dense ground truth. Sparse ground truth belongs to `FineTuningLoss`.
+
+    Args:
+        pixel_reduction: "mean" or "sum" over the pixels of a sample.
+        name, reduction, dtype: as `keras.losses.Loss`.
+
+    Returns from `call`: (batch,) per-sample losses.
+    """
+
+    def __init__(self, pixel_reduction="mean", name="multiscale_level_loss", reduction="sum_over_batch_size", dtype=None):
+        if pixel_reduction not in PIXEL_REDUCTIONS:
+            raise ValueError(f"pixel_reduction must be one of {PIXEL_REDUCTIONS}; got {pixel_reduction!r}")
+        super().__init__(name=name, reduction=reduction, dtype=dtype)
+        self.pixel_reduction = pixel_reduction
+
+    def call(self, y_true, y_pred):
+        _check_target(y_true, self.name)
+        _check_estimate(y_pred, self.name)
+        gt = _resize_to(y_true[..., 0:4], y_pred) / FLOW_SCALE
+        norms = _safe_norm(gt - y_pred)
+        if self.pixel_reduction == "mean":
+            return ops.mean(norms, axis=(1, 2))
+        return ops.sum(norms, axis=(1, 2))
+
+    def get_config(self):
+        return {**super().get_config(), "pixel_reduction": self.pixel_reduction}
+
+
+def multiscale_loss(variant="authors"):
+    """Losses and weights of the multi-scale pretraining, keyed by `MULTISCALE_KEYS`.
+
+    The total is sum over levels l of weight_l * MultiScaleLevelLoss_l:
+    "authors": weights (1, 1, 1, 2, 4) for levels 6, 5, 4, 3, refined 2, mean over pixels;
+    "paper": weights (0.005, 0.01, 0.02, 0.08, 0.32), sum over pixels.
+
+    Returns:
+        (losses, loss_weights): two dicts for `model.compile(loss=..., loss_weights=...)`.
+        The model's other outputs ("scene_flow", "occlusion") get no loss.
+    """
+    if variant not in MULTISCALE_VARIANTS:
+        raise ValueError(f"unknown multi-scale loss variant {variant!r}; choose one of {tuple(MULTISCALE_VARIANTS)}")
+    weights, pixel_reduction = MULTISCALE_VARIANTS[variant]
+    losses = {key: MultiScaleLevelLoss(pixel_reduction, name=f"{key}_loss") for key in MULTISCALE_KEYS}
+    return losses, dict(zip(MULTISCALE_KEYS, weights))
+
+
+@keras.saving.register_keras_serializable(package="pwoc3d")
+class FineTuningLoss(keras.losses.Loss):
+    """Robust loss for sparse ground truth (KITTI fine-tuning), on the "scene_flow" output.
+
+    With P (batch, H', W', 4) the prediction in pixels, resized bilinearly to the
+    ground-truth size (H, W) if it differs (values unchanged), G = y_true[..., 0:4]
+    and M the pixels where all four channels are valid:
+
+        r = ( sum over the 4 channels |G - P| / 20 + 0.01 ) ** 0.4
+        loss_b = sum over M_b of r / |M_b|          (0 where |M_b| = 0)
+
+    which is the authors' |G / 20 - E| with E = P / 20 in their internal units.
+
+    The authors mask with the validity of d0 only. KITTI's d1 can be missing
+    where d0 is known, and its unknown value is stored as 0, so their loss then
+    pulls d1 towards 0; requiring all four channels valid avoids that.
+
+    Returns from `call`: (batch,) per-sample losses.
+    """
+
+    def __init__(self, name="fine_tuning_loss", reduction="sum_over_batch_size", dtype=None):
+        super().__init__(name=name, reduction=reduction, dtype=dtype)
+
+    def call(self, y_true, y_pred):
+        _check_target(y_true, self.name)
+        _check_estimate(y_pred, self.name)
+        prediction = _resize_to(y_pred, y_true)
+        mask = ops.prod(y_true[..., 4:8], axis=-1)
+        absolute = ops.sum(ops.abs(y_true[..., 0:4] - prediction), axis=-1) / FLOW_SCALE
+        robust = ops.power(absolute + ROBUST_EPSILON, ROBUST_EXPONENT)
+        return ops.divide_no_nan(ops.sum(robust * mask, axis=(1, 2)), ops.sum(mask, axis=(1, 2)))
