@@ -67,6 +67,12 @@ def _loader(source, keys, cache):
         if missing:
             raise KeyError(f"sample {index} ({source.names[index]!r}) lacks {missing} of source.sample_keys")
         values = [np.asarray(sample[key], dtype=np.float32) for key in keys]
+        for key, value in zip(keys, values):
+            expected = _SAMPLE_SHAPES[key]
+            if value.ndim != len(expected) or value.shape[2:] != expected[2:]:
+                raise ValueError(
+                    f"sample {index} ({source.names[index]!r}): {key} has shape {value.shape}, expected {expected}"
+                )
         if cache:
             memory[index] = values
         return values
@@ -149,7 +155,7 @@ def make_dataset(
     load = _loader(source, keys, cache)
 
     def load_and_prepare(index, draw):
-        values = tf.numpy_function(load, [index], [tf.float32] * len(keys), stateful=False)
+        values = tf.numpy_function(load, [index], [tf.float32] * len(keys))
         sample = {key: tf.ensure_shape(value, _SAMPLE_SHAPES[key]) for key, value in zip(keys, values)}
         crop_seed, augment_seed = tf.unstack(tf.random.experimental.stateless_split(tf.stack([draw, index]), num=2))
         if crop_size is not None:

@@ -144,6 +144,13 @@ def test_unknown_or_missing_keys_are_named():
         make_dataset(source_of(1, IMAGE_KEYS + ("scene_flow",)))
 
 
+def test_a_sample_of_the_wrong_shape_is_named():
+    source = source_of(1, TRAIN_KEYS)
+    source.samples[0]["valid"] = source.samples[0]["valid"][..., :3]
+    with pytest.raises(tf.errors.OpError, match=r"sample 0 \('sample_0'\): valid has shape \(8, 6, 3\)"):
+        list(make_dataset(source))
+
+
 @pytest.mark.multibackend
 def test_model_fit_accepts_the_dataset():
     import keras
