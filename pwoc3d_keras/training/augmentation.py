@@ -209,7 +209,7 @@ def _maybe(transform, sample, probability, seed):
     if probability <= 0.0:
         return sample
     heads = tf.random.stateless_uniform([], seed) < probability
-    return tf.cond(heads, lambda: transform(sample), lambda: dict(sample))
+    return tf.cond(heads, lambda: transform(sample), lambda: sample)
 
 
 def augment_sample(sample, seed, photometric=True, vertical_flip_probability=0.0, temporal_flip_probability=0.0):

@@ -157,8 +157,13 @@ def test_temporal_flip_swaps_time_and_clears_left_t0_maps():
     sample = coordinate_sample(8, 6)
     out = numpy(aug.temporal_flip(sample))
     assert out.keys() == sample.keys()
-    for a, b in [("left_t0", "left_t1"), ("right_t0", "right_t1"), ("scene_flow", "scene_flow_backward"),
-                 ("valid", "valid_backward")]:
+    swapped = [
+        ("left_t0", "left_t1"),
+        ("right_t0", "right_t1"),
+        ("scene_flow", "scene_flow_backward"),
+        ("valid", "valid_backward"),
+    ]
+    for a, b in swapped:
         np.testing.assert_array_equal(out[a], sample[b])
         np.testing.assert_array_equal(out[b], sample[a])
     np.testing.assert_array_equal(out["object_map"], np.zeros((8, 6), np.float32))
@@ -175,11 +180,10 @@ def test_temporal_flip_needs_backward_ground_truth():
 def test_augment_sample_flips_by_seeded_coin():
     sample = coordinate_sample(8, 6)
     outcomes = set()
+    flips = dict(photometric=False, vertical_flip_probability=0.5, temporal_flip_probability=0.5)
     for value in range(12):
-        out = numpy(aug.augment_sample(sample, seed(value), photometric=False, vertical_flip_probability=0.5,
-                                       temporal_flip_probability=0.5))
-        again = numpy(aug.augment_sample(sample, seed(value), photometric=False, vertical_flip_probability=0.5,
-                                         temporal_flip_probability=0.5))
+        out = numpy(aug.augment_sample(sample, seed(value), **flips))
+        again = numpy(aug.augment_sample(sample, seed(value), **flips))
         for key in out:
             np.testing.assert_array_equal(out[key], again[key])
         temporal = out["left_t0"][0, 0, 2] == 2.0
