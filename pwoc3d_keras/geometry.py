@@ -17,8 +17,8 @@ from (x, y, d0) and at t+1 from (x + u, y + v, d1), both in the left camera
 frame of their own time, so the motion includes the camera's ego-motion.
 """
 
-import collections
 import re
+from typing import NamedTuple
 
 import numpy as np
 
@@ -28,7 +28,13 @@ from pwoc3d_keras.io.atomic import atomic_open
 # Flow larger than this marks "unknown" (the .sfl / .flo convention).
 UNKNOWN_FLOW_THRESHOLD = 1e9
 
-StereoCalibration = collections.namedtuple("StereoCalibration", "focal principal_point baseline")
+
+class StereoCalibration(NamedTuple):
+    """Rectified stereo camera: focal length and principal point (c_x, c_y) in pixels, baseline in metres."""
+
+    focal: float
+    principal_point: tuple
+    baseline: float
 
 
 def scene_flow_to_3d(scene_flow, focal, baseline, principal_point, focal_y=None):

@@ -73,14 +73,28 @@ def test_bad_scene_flow_shape_is_named():
         scene_flow_to_3d(np.ones((2, 2, 3)), FOCAL, BASELINE, (CX, CY))
 
 
-KITTI_CALIB = """calib_time: 09-Jan-2012 13:57:47
-corner_dist: 9.950000e-02
-S_02: 1.392000e+03 5.120000e+02
-P_rect_00: 7.215377e+02 0.000000e+00 6.095593e+02 0.000000e+00 0.000000e+00 7.215377e+02 1.728540e+02 0.000000e+00 0.000000e+00 0.000000e+00 1.000000e+00 0.000000e+00
-S_rect_02: 1.242000e+03 3.750000e+02
-P_rect_02: 7.215377e+02 0.000000e+00 6.095593e+02 4.485728e+01 0.000000e+00 7.215377e+02 1.728540e+02 2.163791e-01 0.000000e+00 0.000000e+00 1.000000e+00 2.745884e-03
-P_rect_03: 7.215377e+02 0.000000e+00 6.095593e+02 -3.395242e+02 0.000000e+00 7.215377e+02 1.728540e+02 2.199936e+00 0.000000e+00 0.000000e+00 1.000000e+00 2.729905e-03
-"""
+P_RECT_00 = (721.5377, 0, 609.5593, 0, 0, 721.5377, 172.854, 0, 0, 0, 1, 0)
+P_RECT_02 = (721.5377, 0, 609.5593, 44.85728, 0, 721.5377, 172.854, 0.2163791, 0, 0, 1, 0.002745884)
+P_RECT_03 = (721.5377, 0, 609.5593, -339.5242, 0, 721.5377, 172.854, 2.199936, 0, 0, 1, 0.002729905)
+
+
+def _calib_line(key, values):
+    """One `KEY: v1 v2 ...` line in the devkit's %e notation."""
+    return f"{key}: " + " ".join(f"{value:.6e}" for value in values)
+
+
+# KITTI's calib_cam_to_cam.txt layout (values of a 2011_09_26 drive), abridged.
+KITTI_CALIB = "\n".join(
+    [
+        "calib_time: 09-Jan-2012 13:57:47",
+        _calib_line("corner_dist", [0.0995]),
+        _calib_line("S_02", [1392, 512]),
+        _calib_line("P_rect_00", P_RECT_00),
+        _calib_line("S_rect_02", [1242, 375]),
+        _calib_line("P_rect_02", P_RECT_02),
+        _calib_line("P_rect_03", P_RECT_03),
+    ]
+) + "\n"
 
 
 def test_kitti_calibration_gives_focal_centre_and_baseline(tmp_path):

@@ -10,7 +10,7 @@ Each occlusion mask sits below the quantity whose warp it gates (flow warps
 left t+1, d0 right t, d1 right t+1). d0 and d1 share one colour scale.
 """
 
-import collections
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -27,7 +27,13 @@ from pwoc3d_keras.visualization.error_maps import (
 from pwoc3d_keras.visualization.flow_color import flow_to_color, known_flow
 from pwoc3d_keras.visualization.occlusion import OCCLUSION_NAMES, OCCLUSION_TITLES, occlusion_to_image
 
-Panel = collections.namedtuple("Panel", "title image")
+
+class Panel(NamedTuple):
+    """One picture of the overview: its caption and uint8 RGB `(height, width, 3)` image."""
+
+    title: str
+    image: np.ndarray
+
 
 ROWS = (
     ("image", "flow", "d0", "d1"),
