@@ -55,7 +55,7 @@ def render_sample(scene):
     sample["valid_backward"] = np.ones_like(sample["scene_flow_backward"])
     sample["object_map"] = ground_truth.object_map(scene, hits["left_t0"])
     sample["occlusion"] = ground_truth.occlusion(scene, hits["left_t0"])
-    return sample
+    return {key: sample[key] for key in SAMPLE_KEYS}
 
 
 class SyntheticScenes(collections.abc.Sequence):

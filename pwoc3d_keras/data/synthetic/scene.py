@@ -28,22 +28,23 @@ class SceneOptions:
     """Ranges the random scenes are drawn from; `(low, high)` pairs are uniform ranges.
 
     With the defaults at 512 pixels width (focal 410 px, baseline 0.54 m)
-    objects have disparities of about 9..55 px, the background about 3..6 px
-    and flows reach about 30 px.
+    disparities span about 2..60 px (background 3..6 px) and the largest flow
+    of a sample is about 25 px on average, rarely above 45 px. Pixel sizes
+    scale with the image width.
     """
 
     focal_ratio: float = 0.8  # focal length / image width
     baseline: float = 0.54
     num_objects: tuple = (3, 8)
-    object_depth: tuple = (4.0, 25.0)  # drawn uniformly in inverse depth
+    object_depth: tuple = (4.5, 25.0)  # drawn uniformly in inverse depth
     background_depth: tuple = (40.0, 80.0)
     object_size: tuple = (0.08, 0.3)  # half extent, as a fraction of depth
     object_tilt: float = 0.6  # largest angle between a surface normal and the optical axis
     background_tilt: float = 0.3
-    object_shift: float = 0.025  # largest sideways motion, as a fraction of depth
-    object_depth_change: tuple = (-0.12, 0.06)  # relative; negative approaches the camera
+    object_shift: float = 0.02  # largest sideways motion, as a fraction of depth
+    object_depth_change: tuple = (-0.1, 0.05)  # relative; negative approaches the camera
     object_rotation: float = 0.06  # largest rotation angle of an object
-    ego_forward: tuple = (0.0, 0.3)
+    ego_forward: tuple = (0.0, 0.2)
     ego_sideways: float = 0.05  # largest sideways and vertical motion of the rig
     ego_rotation: float = 0.01  # largest rotation angle of the rig about each axis
     illumination_change: float = 1.0  # 0 = none; 1 = gain 1 +- 0.05 and bias +- 0.02 per frame
