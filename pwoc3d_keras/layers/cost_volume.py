@@ -1,0 +1,79 @@
+"""The cost volume (correlation) between left-t features and warped features."""
+
+import keras
+from keras import ops
+
+
+def displacements(search_range, dimension):
+    """The (dy, dx) offsets of a cost volume, in channel order.
+
+    1D (stereo): the leftward shifts `dx = 0, -1, ..., -2r` (disparities are
+    positive leftwards, so only one side is searched), `dy = 0`.
+    2D (flow): `dy, dx` in `-r..r`, channel `(dy + r) * (2r + 1) + (dx + r)`.
+    """
+    if dimension == 1:
+        return [(0, -i) for i in range(2 * search_range + 1)]
+    if dimension == 2:
+        span = range(-search_range, search_range + 1)
+        return [(dy, dx) for dy in span for dx in span]
+    raise ValueError(f"dimension must be 1 or 2, got {dimension!r}")
+
+
+def correlation(features, warped, offsets):
+    """Normalised correlation of `features` with shifted copies of `warped`.
+
+        cv[b, y, x, k] = mean_c(features[b, y, x, c] * warped[b, y + dy_k, x + dx_k, c]) / K
+
+    where K = len(offsets) and `warped` is zero outside the map. Dividing the
+    channel mean by K is what the authors' code does (the paper divides by the
+    channel count only); their weights expect it.
+
+    Args:
+        features, warped: (batch, height, width, channels).
+        offsets: list of K (dy, dx) integer pairs.
+
+    Returns:
+        (batch, height, width, K).
+    """
+    dys = [dy for dy, _ in offsets]
+    dxs = [dx for _, dx in offsets]
+    top, bottom = max(0, -min(dys)), max(0, max(dys))
+    left, right = max(0, -min(dxs)), max(0, max(dxs))
+    padded = ops.pad(warped, ((0, 0), (top, bottom), (left, right), (0, 0)))
+    shape = ops.shape(features)
+    height, width = shape[1], shape[2]
+    costs = []
+    for dy, dx in offsets:
+        shifted = padded[:, top + dy : top + dy + height, left + dx : left + dx + width, :]
+        costs.append(ops.mean(features * shifted, axis=-1))
+    return ops.stack(costs, axis=-1) / float(len(offsets))
+
+
+@keras.saving.register_keras_serializable(package="pwoc3d")
+class CostVolume(keras.layers.Layer):
+    """Cost volume of PWOC-3D: 1D for stereo (2r + 1 channels), 2D for flow ((2r + 1)^2).
+
+    Inputs: `[features, warped]`, both (batch, height, width, channels).
+    Output: (batch, height, width, 2r + 1) or (batch, height, width, (2r + 1)**2).
+    See `correlation` for the maths.
+    """
+
+    def __init__(self, search_range=4, dimension=2, **kwargs):
+        super().__init__(**kwargs)
+        self.search_range = int(search_range)
+        self.dimension = int(dimension)
+        self.offsets = displacements(self.search_range, self.dimension)
+
+    def call(self, inputs):
+        features, warped = inputs
+        return correlation(features, warped, self.offsets)
+
+    def compute_output_shape(self, input_shape):
+        return tuple(input_shape[0][:3]) + (len(self.offsets),)
+
+    def get_config(self):
+        return {
+            **super().get_config(),
+            "search_range": self.search_range,
+            "dimension": self.dimension,
+        }

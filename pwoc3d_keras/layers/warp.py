@@ -1,0 +1,103 @@
+"""Bilinear backward warping, and the three warps of PWOC-3D built on it."""
+
+import keras
+from keras import ops
+
+from pwoc3d_keras.constants import FLOW_SCALE
+
+
+def bilinear_warp(image, dx, dy):
+    """Sample `image` at `(x + dx, y + dy)` with bilinear interpolation.
+
+    Positions outside the map are clamped to the border (edge replicate, the
+    behaviour of `tfa.image.dense_image_warp` in the authors' code and of
+    `cv2.remap` with `BORDER_REPLICATE`):
+
+        out[b, y, x] = lerp_y(lerp_x(image[b, y0, x0], image[b, y0, x1]),
+                              lerp_x(image[b, y1, x0], image[b, y1, x1]))
+
+    with `x' = clip(x + dx, 0, W - 1)`, `x0 = clip(floor(x'), 0, W - 2)`,
+    `x1 = min(x0 + 1, W - 1)` and weight `x' - x0` (likewise for y). Clamping
+    the coordinate rather than the neighbours makes the gradient with respect
+    to the displacement zero outside the map, as in the authors' code.
+
+    Args:
+        image: (batch, height, width, channels).
+        dx, dy: (batch, height, width) displacements in pixels.
+
+    Returns:
+        (batch, height, width, channels), the warped image.
+    """
+    shape = ops.shape(image)
+    batch, height, width, channels = shape[0], shape[1], shape[2], shape[3]
+    dtype = image.dtype
+    x = ops.cast(ops.arange(width), dtype)[None, None, :] + ops.cast(dx, dtype)
+    y = ops.cast(ops.arange(height), dtype)[None, :, None] + ops.cast(dy, dtype)
+    x = ops.clip(x, 0.0, ops.cast(width - 1, dtype))
+    y = ops.clip(y, 0.0, ops.cast(height - 1, dtype))
+    x0 = ops.clip(ops.floor(x), 0.0, ops.cast(ops.maximum(width - 2, 0), dtype))
+    y0 = ops.clip(ops.floor(y), 0.0, ops.cast(ops.maximum(height - 2, 0), dtype))
+    wx = ops.expand_dims(x - x0, -1)
+    wy = ops.expand_dims(y - y0, -1)
+
+    x0 = ops.cast(x0, "int32")
+    y0 = ops.cast(y0, "int32")
+    x1 = ops.minimum(x0 + 1, width - 1)
+    y1 = ops.minimum(y0 + 1, height - 1)
+
+    # One flat gather per corner: indices into the (batch * height * width)
+    # rows of the image, so that every backend runs a plain `take`.
+    flat = ops.reshape(image, (-1, channels))
+    base = (ops.arange(batch, dtype="int32") * (height * width))[:, None, None]
+
+    def corner(yi, xi):
+        return ops.take(flat, base + yi * width + xi, axis=0)
+
+    top = corner(y0, x0) + wx * (corner(y0, x1) - corner(y0, x0))
+    bottom = corner(y1, x0) + wx * (corner(y1, x1) - corner(y1, x0))
+    return top + wy * (bottom - top)
+
+
+WARP_MODES = ("disparity", "flow", "cross")
+
+
+@keras.saving.register_keras_serializable(package="pwoc3d")
+class SceneFlowWarp(keras.layers.Layer):
+    """Warp one image's features towards left t with a scene-flow estimate.
+
+    The estimate `s = (u, v, d0, d1)` is in (full-resolution pixels) / 20;
+    at pyramid level `l` it is scaled by `20 / 2**l` to the level's pixels.
+    Each mode samples the features at:
+
+        "disparity" (right t,   1D):    (x - d0,      y)
+        "flow"      (left t+1,  2D):    (x + u,       y + v)
+        "cross"     (right t+1, cross): (x + u - d1,  y + v)
+
+    Inputs: `[features, estimate]`, features (batch, height, width, channels),
+    estimate (batch, height, width, 4). Output: like features.
+    """
+
+    def __init__(self, mode, level, **kwargs):
+        super().__init__(**kwargs)
+        if mode not in WARP_MODES:
+            raise ValueError(f"mode must be one of {WARP_MODES}, got {mode!r}")
+        self.mode = mode
+        self.level = int(level)
+
+    def call(self, inputs):
+        features, estimate = inputs
+        scale = FLOW_SCALE / 2.0**self.level
+        u, v, d0, d1 = (estimate[..., i] * scale for i in range(4))
+        if self.mode == "disparity":
+            dx, dy = -d0, ops.zeros_like(d0)
+        elif self.mode == "flow":
+            dx, dy = u, v
+        else:
+            dx, dy = u - d1, v
+        return bilinear_warp(features, dx, dy)
+
+    def compute_output_shape(self, input_shape):
+        return tuple(input_shape[0])
+
+    def get_config(self):
+        return {**super().get_config(), "mode": self.mode, "level": self.level}

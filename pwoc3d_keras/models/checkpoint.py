@@ -1,0 +1,169 @@
+"""Load the authors' TensorFlow 2 checkpoints into our model.
+
+The authors' weights are TF2 object-based checkpoints (`name.index` +
+`name.data-00000-of-00001`) written by legacy tf.keras `save_weights`. Their
+keys name each sub-model and count its layers with weights in creation order:
+
+    feature_pyramid_network/layer_with_weights-K/{kernel,bias}/.ATTRIBUTES/VARIABLE_VALUE
+    sceneflow_estimators/I/layer_with_weights-K/...   (I = 0..4 for levels 6..2)
+    occlusion_estimators/I/layer_with_weights-K/...
+    context_network/layer_with_weights-K/...
+    mean_pixel/.ATTRIBUTES/VARIABLE_VALUE
+
+`tf.train.load_checkpoint` reads them without any model code; the tables
+below give, for each sub-model, our layer names in the authors' order.
+"""
+
+import os
+
+import numpy as np
+import tensorflow as tf
+
+from pwoc3d_keras.constants import PYRAMID_LEVELS
+from pwoc3d_keras.errors import CheckpointError
+from pwoc3d_keras.models.context_network import LAYERS as CONTEXT_LAYERS
+from pwoc3d_keras.models.feature_pyramid import ENCODER
+
+FEATURE_PYRAMID_ORDER = [name for name, _, _ in ENCODER] + ["pyramid_top"] + [
+    name
+    for level in (5, 4, 3, 2)
+    for name in (f"upsample_{level + 1}_to_{level}", f"refine_{level}")
+]
+SCENE_FLOW_ORDER = [
+    "conv1", "conv2", "conv3", "conv4", "conv_features", "conv_estimate",
+    "upsample_estimate", "upsample_features",
+]
+OCCLUSION_ORDER = [
+    "conv1", "conv2", "conv3", "conv4", "conv_features", "conv_mask",
+    "upsample_features", "upsample_mask",
+]
+CONTEXT_ORDER = [f"conv{index}" for index in range(1, len(CONTEXT_LAYERS) + 2)]
+MEAN_PIXEL_KEY = "mean_pixel/.ATTRIBUTES/VARIABLE_VALUE"
+OCCLUSION_PREFIX = "occlusion_estimators/"
+
+
+def _is_bookkeeping(key):
+    """Keys that hold no model weight: the object graph, optimizer state, counters."""
+    return (
+        key == "_CHECKPOINTABLE_OBJECT_GRAPH"
+        or ".OPTIMIZER_SLOT" in key
+        or key.startswith(("optimizer/", "save_counter/", "epoch/", "best_sf_koe/"))
+    )
+
+
+def _variable_key(prefix, index, attribute):
+    return f"{prefix}/layer_with_weights-{index}/{attribute}/.ATTRIBUTES/VARIABLE_VALUE"
+
+
+def _submodel_variables(prefix, submodel, order):
+    variables = {}
+    present = {layer.name for layer in submodel.layers}
+    for index, layer_name in enumerate(name for name in order if name in present):
+        layer = submodel.get_layer(layer_name)
+        variables[_variable_key(prefix, index, "kernel")] = layer.kernel
+        variables[_variable_key(prefix, index, "bias")] = layer.bias
+    return variables
+
+
+def checkpoint_variables(model):
+    """Map every key of an authors' checkpoint to the variable of `model` it fills."""
+    variables = {MEAN_PIXEL_KEY: model.get_layer("preprocessing").mean_pixel}
+    variables.update(
+        _submodel_variables(
+            "feature_pyramid_network",
+            model.get_layer("feature_pyramid_network"),
+            FEATURE_PYRAMID_ORDER,
+        )
+    )
+    for index, level in enumerate(PYRAMID_LEVELS):
+        variables.update(
+            _submodel_variables(
+                f"sceneflow_estimators/{index}",
+                model.get_layer(f"scene_flow_estimator_{level}"),
+                SCENE_FLOW_ORDER,
+            )
+        )
+        if model.pwoc3d_config.occlusion:
+            variables.update(
+                _submodel_variables(
+                    f"occlusion_estimators/{index}",
+                    model.get_layer(f"occlusion_estimator_{level}"),
+                    OCCLUSION_ORDER,
+                )
+            )
+    variables.update(
+        _submodel_variables("context_network", model.get_layer("context_network"), CONTEXT_ORDER)
+    )
+    return variables
+
+
+def resolve_checkpoint(path):
+    """The checkpoint prefix for `path`: a prefix, its `.index` file, or a folder."""
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        prefix = tf.train.latest_checkpoint(path)
+        if prefix is None:
+            raise CheckpointError(f"no TensorFlow checkpoint found in folder {path}")
+        return prefix
+    for suffix in (".index", ".data-00000-of-00001"):
+        if path.endswith(suffix):
+            return path[: -len(suffix)]
+    return path
+
+
+def read_checkpoint(path):
+    """Read an authors' checkpoint into a dict key -> NumPy array (weights only)."""
+    prefix = resolve_checkpoint(path)
+    if not os.path.exists(prefix + ".index"):
+        raise CheckpointError(f"checkpoint index not found: {prefix}.index")
+    try:
+        reader = tf.train.load_checkpoint(prefix)
+    except (tf.errors.OpError, ValueError) as error:
+        raise CheckpointError(f"cannot read TensorFlow checkpoint {prefix}: {error}") from error
+    return {
+        key: reader.get_tensor(key)
+        for key in reader.get_variable_to_shape_map()
+        if not _is_bookkeeping(key)
+    }
+
+
+def checkpoint_variant(tensors):
+    """"full" if the checkpoint holds occlusion estimators, else "fpn"."""
+    return "full" if any(key.startswith(OCCLUSION_PREFIX) for key in tensors) else "fpn"
+
+
+def assign_checkpoint(model, tensors, source="checkpoint"):
+    """Assign checkpoint `tensors` to `model`, after checking they match exactly.
+
+    Raises CheckpointError naming every missing, unexpected or mis-shaped key,
+    before any variable is changed.
+    """
+    variables = checkpoint_variables(model)
+    missing = sorted(set(variables) - set(tensors))
+    unexpected = sorted(set(tensors) - set(variables))
+    mis_shaped = [
+        f"{key}: checkpoint {tuple(tensors[key].shape)}, model {tuple(variables[key].shape)}"
+        for key in sorted(set(variables) & set(tensors))
+        if tuple(tensors[key].shape) != tuple(variables[key].shape)
+    ]
+    problems = []
+    if missing:
+        problems.append("missing keys: " + ", ".join(missing))
+    if unexpected:
+        problems.append("unexpected keys: " + ", ".join(unexpected))
+    if mis_shaped:
+        problems.append("mis-shaped keys: " + "; ".join(mis_shaped))
+    if problems:
+        raise CheckpointError(
+            f"{source} does not match PWOC-3D variant {model.pwoc3d_config.variant!r} "
+            f"({len(missing)} missing, {len(unexpected)} unexpected, "
+            f"{len(mis_shaped)} mis-shaped): " + " | ".join(problems)
+        )
+    for key, variable in variables.items():
+        variable.assign(np.asarray(tensors[key], dtype=variable.dtype))
+
+
+def load_authors_checkpoint(model, path):
+    """Load the authors' checkpoint at `path` into `model` (weights and mean pixel)."""
+    assign_checkpoint(model, read_checkpoint(path), source=f"checkpoint {resolve_checkpoint(path)}")
+    return model

@@ -1,0 +1,56 @@
+"""The one object that describes a PWOC-3D variant."""
+
+import dataclasses
+
+from pwoc3d_keras.constants import MEAN_PIXELS
+
+VARIANTS = ("basic", "fpn", "full")
+
+
+@dataclasses.dataclass(frozen=True)
+class PWOC3DConfig:
+    """A PWOC-3D variant.
+
+    Attributes:
+        variant: "basic" (no feature pyramid top-down path, no occlusion
+            estimation), "fpn" (feature pyramid, no occlusion) or "full"
+            (feature pyramid and occlusion estimation, the paper's model).
+        search_range: cost-volume search radius r (1D: 2r + 1 shifts, 2D:
+            (2r + 1)^2 offsets). The authors' weights use 4.
+        mean_pixel: RGB mean subtracted from the inputs; loading a checkpoint
+            overwrites it with the checkpoint's value.
+        rescale_output: see `layers.Postprocessing`; False reproduces the
+            authors' output exactly.
+    """
+
+    variant: str = "full"
+    search_range: int = 4
+    mean_pixel: tuple = MEAN_PIXELS["kitti"]
+    rescale_output: bool = False
+
+    def __post_init__(self):
+        if self.variant not in VARIANTS:
+            raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
+        if self.search_range < 1:
+            raise ValueError(f"search_range must be >= 1, got {self.search_range!r}")
+        object.__setattr__(self, "mean_pixel", tuple(float(m) for m in self.mean_pixel))
+        if len(self.mean_pixel) != 3:
+            raise ValueError(f"mean_pixel must have 3 values (RGB), got {self.mean_pixel!r}")
+
+    @property
+    def feature_pyramid(self):
+        return self.variant in ("fpn", "full")
+
+    @property
+    def occlusion(self):
+        return self.variant == "full"
+
+    def to_dict(self):
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, values):
+        unknown = set(values) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise ValueError(f"unknown PWOC3DConfig fields: {sorted(unknown)}")
+        return cls(**values)

@@ -1,0 +1,34 @@
+"""The per-level occlusion estimator."""
+
+import keras
+
+from pwoc3d_keras.models.convolutions import conv, upconv
+
+
+def occlusion_estimator(level, input_channels):
+    """Estimate a soft visibility mask of one warped feature map.
+
+    One estimator per level serves the three warped maps (right t, left t+1,
+    right t+1). Input: (batch, h, w, input_channels), the concatenation
+    [features_left_t, warped, up_feat (1), up_mask (1)] (the last two, from
+    level l+1 for the same warped map, absent at level 6). 3x3 convolutions
+    128, 96, 64, 32, 16 (LeakyReLU), then a 3x3 convolution to 1 channel with
+    sigmoid: the mask in [0, 1], 1 = visible. It learns without occlusion
+    labels, from the scene-flow loss alone.
+
+    Outputs: at level 2 the mask (batch, h, w, 1); above it `(mask, up_feat,
+    up_mask)` with sigmoid 4x4 stride-2 transposed convolutions of the
+    16-channel features and of the mask, each (batch, 2h, 2w, 1).
+    """
+    inputs = keras.Input(shape=(None, None, input_channels), name="features_and_warped")
+    x = inputs
+    for index, filters in enumerate((128, 96, 64, 32), start=1):
+        x = conv(filters, f"conv{index}")(x)
+    features = conv(16, "conv_features")(x)
+    mask = conv(1, "conv_mask", activation="sigmoid")(features)
+    name = f"occlusion_estimator_{level}"
+    if level == 2:
+        return keras.Model(inputs, mask, name=name)
+    up_feat = upconv(1, "upsample_features", activation="sigmoid")(features)
+    up_mask = upconv(1, "upsample_mask", activation="sigmoid")(mask)
+    return keras.Model(inputs, [mask, up_feat, up_mask], name=name)

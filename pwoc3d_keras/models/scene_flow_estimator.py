@@ -1,0 +1,34 @@
+"""The per-level scene flow estimator."""
+
+import keras
+
+from pwoc3d_keras.models.convolutions import conv, upconv
+
+
+def scene_flow_estimator(level, input_channels):
+    """Estimate scene flow at one pyramid level from cost volumes and features.
+
+    Input: (batch, h, w, input_channels), the concatenation
+    [cv_right_t (2r+1), cv_left_t1 ((2r+1)^2), cv_right_t1 ((2r+1)^2),
+    features_left_t, up_flow (4), up_feature (4)] (the last two absent at
+    level 6). 3x3 convolutions 128, 128, 96, 64, 32 (LeakyReLU; the 32-channel
+    map is the level's features), then a linear 3x3 convolution to 4 channels:
+    the estimate (u, v, d0, d1) in pixels / 20.
+
+    Outputs: at level 2, `(features (batch, h, w, 32), estimate (batch, h, w, 4))`
+    for the context network; above it, `(estimate, up_flow, up_feature)` with
+    two learned 4x4 stride-2 transposed convolutions to (batch, 2h, 2w, 4)
+    (the paper upsamples bilinearly; the authors' code and weights use these).
+    """
+    inputs = keras.Input(shape=(None, None, input_channels), name="cost_and_features")
+    x = inputs
+    for index, filters in enumerate((128, 128, 96, 64), start=1):
+        x = conv(filters, f"conv{index}")(x)
+    features = conv(32, "conv_features")(x)
+    estimate = conv(4, "conv_estimate", activation=None)(features)
+    name = f"scene_flow_estimator_{level}"
+    if level == 2:
+        return keras.Model(inputs, [features, estimate], name=name)
+    up_flow = upconv(4, "upsample_estimate", activation=None)(estimate)
+    up_feature = upconv(4, "upsample_features", activation=None)(features)
+    return keras.Model(inputs, [estimate, up_flow, up_feature], name=name)
