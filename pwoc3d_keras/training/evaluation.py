@@ -1,0 +1,122 @@
+"""Scene-flow evaluation of whole runs in NumPy, and a text table of the results.
+
+The same figures as `pwoc3d_keras.training.metrics`, computed frame by frame
+outside any Keras backend (in float64), for evaluation scripts and reports:
+end-point errors (EPE) of D1 (d0), D2 (d1), Fl (u, v) and SF (the 4-vector),
+and KITTI outlier rates (error > 3 px and > 5 % of the ground-truth magnitude;
+SF: an outlier of any of D1, D2, Fl) over all pixels and, where a foreground
+map is given, over background and foreground. Sums and counts are pooled over
+all pixels of all frames, as the KITTI devkit does.
+"""
+
+import math
+
+import numpy as np
+
+COMPONENTS = ("D1", "D2", "Fl", "SF")
+OUTLIER_PIXELS = 3.0
+OUTLIER_FRACTION = 0.05
+
+_EPE_COLUMNS = tuple((f"epe_{c.lower()}", f"EPE {c}") for c in COMPONENTS)
+_OUTLIER_COLUMNS = tuple(
+    (f"outliers_{c.lower()}{suffix}", f"{c}{label} %")
+    for suffix, label in (("", ""), ("_bg", "-bg"), ("_fg", "-fg"))
+    for c in COMPONENTS
+)
+
+
+def _check(name, array, shape):
+    if array.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}; got {array.shape}")
+
+
+def _per_pixel(gt, valid, prediction):
+    """Per component: (error, outlier flag, validity), each (height, width)."""
+    error = gt - prediction
+    flow_error = np.linalg.norm(error[..., 0:2], axis=-1)
+    components = {
+        "D1": (np.abs(error[..., 2]), np.abs(gt[..., 2]), valid[..., 2] > 0),
+        "D2": (np.abs(error[..., 3]), np.abs(gt[..., 3]), valid[..., 3] > 0),
+        "Fl": (flow_error, np.linalg.norm(gt[..., 0:2], axis=-1), (valid[..., 0] > 0) & (valid[..., 1] > 0)),
+    }
+    result = {
+        c: (e, (e > OUTLIER_PIXELS) & (e > OUTLIER_FRACTION * magnitude), v) for c, (e, magnitude, v) in components.items()
+    }
+    any_outlier = result["D1"][1] | result["D2"][1] | result["Fl"][1]
+    result["SF"] = (np.linalg.norm(error, axis=-1), any_outlier, np.all(valid > 0, axis=-1))
+    return result
+
+
+class SceneFlowEvaluator:
+    """Accumulates EPE and outlier sums over frames; `results()` gives the means.
+
+    Call `update` once per frame with (height, width, 4) arrays u, v, d0, d1:
+    the ground truth and the prediction in pixels and the validity (1 known);
+    `foreground` (height, width), 1 = foreground, adds the "_bg" / "_fg"
+    outlier rates. Give it for every frame or for none.
+    """
+
+    def __init__(self):
+        self._sums = {}
+        self._with_foreground = None
+        self.num_frames = 0
+
+    def _add(self, key, values, mask):
+        total, count = self._sums.get(key, (0.0, 0))
+        self._sums[key] = (total + float(np.sum(values[mask], dtype=np.float64)), count + int(np.count_nonzero(mask)))
+
+    def update(self, gt, valid, prediction, foreground=None):
+        gt, valid, prediction = (np.asarray(a, np.float64) for a in (gt, valid, prediction))
+        if gt.ndim != 3 or gt.shape[-1] != 4:
+            raise ValueError(f"gt must have shape (height, width, 4); got {gt.shape}")
+        _check("valid", valid, gt.shape)
+        _check("prediction", prediction, gt.shape)
+        if foreground is not None:
+            foreground = np.asarray(foreground)
+            _check("foreground", foreground, gt.shape[:2])
+        if self._with_foreground is None:
+            self._with_foreground = foreground is not None
+        elif self._with_foreground != (foreground is not None):
+            raise ValueError(
+                f"frame {self.num_frames}: foreground given for {'all' if self._with_foreground else 'no'} "
+                "earlier frames; give it for every frame or for none"
+            )
+        regions = {"": np.ones(gt.shape[:2], bool)}
+        if foreground is not None:
+            regions.update({"_bg": foreground <= 0.5, "_fg": foreground > 0.5})
+        for component, (error, outlier, valid_pixels) in _per_pixel(gt, valid, prediction).items():
+            name = component.lower()
+            self._add(f"epe_{name}", error, valid_pixels)
+            for suffix, region in regions.items():
+                self._add(f"outliers_{name}{suffix}", 100.0 * outlier, valid_pixels & region)
+        self.num_frames += 1
+
+    def results(self):
+        """Dict of metric name (as `metrics.scene_flow_metrics`) -> mean; NaN where no pixel was valid."""
+        return {key: total / count if count else math.nan for key, (total, count) in self._sums.items()}
+
+
+def _cell(value):
+    return "n/a" if value is None or math.isnan(value) else f"{value:.2f}"
+
+
+def format_table(results_by_method):
+    """Text table, one row per method and one column per metric any method reports.
+
+    Args:
+        results_by_method: {"PWOC-3D": evaluator.results(), "zero motion": ..., ...}.
+
+    Returns:
+        Aligned columns "EPE D1" ... "EPE SF" (pixels), "D1 %" ... "SF %" and,
+        where present, "D1-bg %" ... "SF-fg %"; "n/a" for missing or undefined values.
+    """
+    if not results_by_method:
+        raise ValueError("results_by_method is empty; give at least one method's results")
+    keys = {key for results in results_by_method.values() for key in results}
+    columns = [(key, header) for key, header in (*_EPE_COLUMNS, *_OUTLIER_COLUMNS) if key in keys]
+    rows = [["method", *(header for _, header in columns)]]
+    rows += [[method, *(_cell(results.get(key)) for key, _ in columns)] for method, results in results_by_method.items()]
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+    lines = ["  ".join([row[0].ljust(widths[0]), *(cell.rjust(w) for cell, w in zip(row[1:], widths[1:]))]) for row in rows]
+    lines.insert(1, "-" * len(lines[0]))
+    return "\n".join(lines)
