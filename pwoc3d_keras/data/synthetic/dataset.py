@@ -49,8 +49,8 @@ def render_sample(scene):
     """The sample dict (keys `SAMPLE_KEYS`, float32 arrays) of a scene."""
     hits = {view: render.pixel_hits(scene, view) for view in IMAGE_KEYS}
     sample = {view: render.render(scene, view, hits[view]) for view in IMAGE_KEYS}
-    sample["scene_flow"] = ground_truth.scene_flow(scene, hits["left_t0"], "left_t0", "left_t1")
-    sample["scene_flow_backward"] = ground_truth.scene_flow(scene, hits["left_t1"], "left_t1", "left_t0")
+    sample["scene_flow"] = ground_truth.scene_flow(scene, hits["left_t0"], "left_t1")
+    sample["scene_flow_backward"] = ground_truth.scene_flow(scene, hits["left_t1"], "left_t0")
     sample["valid"] = np.ones_like(sample["scene_flow"])
     sample["valid_backward"] = np.ones_like(sample["scene_flow_backward"])
     sample["object_map"] = ground_truth.object_map(scene, hits["left_t0"])
@@ -107,7 +107,11 @@ class SyntheticScenes(collections.abc.Sequence):
         return render_sample(self.scene(index))
 
     def write(self, root):
-        """Render every sample and write it under `root` (layout in the module docstring)."""
+        """Render every sample and write it under `root` (layout in the module docstring).
+
+        The description file is written last, so an interrupted write leaves a
+        folder that `SyntheticScenesOnDisk` refuses rather than half reads.
+        """
         root = pathlib.Path(root)
         root.mkdir(parents=True, exist_ok=True)
         for name, sample in zip(self.names, self):

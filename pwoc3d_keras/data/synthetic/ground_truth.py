@@ -38,12 +38,11 @@ def project_into(scene, hits, view):
         return (*scene.camera.project(x, y, z), z)
 
 
-def scene_flow(scene, hits, source, target):
-    """Ground truth (height, width, 4) float32 of the pixels of left view `source`.
+def scene_flow(scene, hits, target):
+    """Ground truth (height, width, 4) float32 of the pixels of a left view, from its pixel `hits`.
 
-    u, v = projection in left view `target` minus the pixel; d0 = f B / Z in
-    `source`; d1 = f B / Z' in `target` of the same point, in `source`'s grid.
-    `hits` are the pixel hits of `source`.
+    u, v = projection in the left view `target` minus the pixel; d0 = f B / Z
+    at the pixel; d1 = f B / Z' in `target` of the same point, in the source's grid.
     """
     camera = scene.camera
     x, y = camera.pixel_grid()

@@ -71,13 +71,11 @@ def intersect(plane, rx, ry):
 def _candidate_rays(plane, shape, rx, ry):
     """Indices (M,) of the rays that may hit a bounded shape: those inside its image box.
 
-    Ellipsis (index all, without copying) for an unbounded shape or a box
-    reaching behind the camera.
-
     The shape lies in the box of its bounds; a box in front of the camera
     projects to a convex quadrilateral, so the rays between its corners'
-    extreme directions cover it. This culling is what keeps casting fast,
-    since objects cover small parts of the image.
+    extreme directions cover it. Objects cover small parts of the image, so
+    this culling is what keeps casting fast. Returns Ellipsis (index all,
+    without copying) for an unbounded shape or a box reaching behind the camera.
     """
     bounds = shape.bounds()
     if bounds is None:

@@ -97,7 +97,12 @@ def random_scene(rng, camera, options):
 
 
 def random_background(rng, camera, options):
-    """A static, slightly slanted unbounded plane far away."""
+    """A static, slightly slanted unbounded plane far away.
+
+    Its tilt must stay small enough for every ray of both cameras to meet it
+    in front of the camera (0.3 rad leaves a wide margin at focal_ratio 0.8),
+    so that every pixel sees some surface.
+    """
     depth = rng.uniform(*options.background_depth)
     axes = random_axes(rng, options.background_tilt)
     texture = random_texture(rng, camera, depth, options)

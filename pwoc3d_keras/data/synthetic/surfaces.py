@@ -9,7 +9,10 @@ exactly from its position at t.
 
 import dataclasses
 
+import cv2
 import numpy as np
+
+_MAP_COLUMNS = 1024
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,7 +81,7 @@ class ConvexPolygon:
 class NoiseTexture:
     """RGB texture, a continuous function of material coordinates (p, q).
 
-    colour(p, q) = bilinear interpolation of `tile` (T, T, 3) at texel
+    colour(p, q) = bilinear interpolation of `tile` (T, T, 3) float32 at texel
     coordinates (p / texel_size, q / texel_size), the tile repeating
     periodically; texel_size is in scene units.
     """
@@ -89,19 +92,27 @@ class NoiseTexture:
     def __call__(self, p, q):
         """Colours (N, 3) float32 at material coordinates p, q, each (N,)."""
         size = self.tile.shape[0]
-        u = (p / self.texel_size).astype(np.float32)
-        v = (q / self.texel_size).astype(np.float32)
-        u0, v0 = np.floor(u), np.floor(v)
-        fu, fv = (u - u0)[:, None], (v - v0)[:, None]
-        column, row = u0.astype(np.int64) % size, v0.astype(np.int64) % size
-        column1, row1 = (column + 1) % size, (row + 1) % size
-        texels = self.tile.reshape(-1, 3)
-        row, row1 = row * size, row1 * size
-        top_left = texels.take(row + column, axis=0)
-        top = top_left + fu * (texels.take(row + column1, axis=0) - top_left)
-        bottom_left = texels.take(row1 + column, axis=0)
-        bottom = bottom_left + fu * (texels.take(row1 + column1, axis=0) - bottom_left)
-        return top + fv * (bottom - top)
+        # Reducing modulo the period in float64 first keeps the float32 texel
+        # coordinates that OpenCV takes precise far from the origin.
+        u = np.mod(p / self.texel_size, size).astype(np.float32)
+        v = np.mod(q / self.texel_size, size).astype(np.float32)
+        return sample_periodic(self.tile, u, v)
+
+
+def sample_periodic(tile, u, v):
+    """Bilinear samples (N, 3) of a periodic `tile` (T, T, 3) at texel positions u, v (N,) in [0, T].
+
+    cv2.remap takes maps of fewer than 32767 columns, so the positions are laid
+    out in rows of `_MAP_COLUMNS`, the last row padded.
+    """
+    if len(u) == 0:
+        return np.zeros((0, tile.shape[2]), dtype=tile.dtype)
+    rows = -(-len(u) // _MAP_COLUMNS)
+    padding = rows * _MAP_COLUMNS - len(u)
+    map_u = np.pad(u, (0, padding)).reshape(rows, _MAP_COLUMNS)
+    map_v = np.pad(v, (0, padding)).reshape(rows, _MAP_COLUMNS)
+    samples = cv2.remap(tile, map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+    return samples.reshape(-1, tile.shape[2])[: len(u)]
 
 
 @dataclasses.dataclass(frozen=True)
