@@ -25,7 +25,8 @@ def steady_samples():
 
 def warp(image, x, y):
     """`image` sampled at float positions x, y (height, width): bilinear, border replicated."""
-    return cv2.remap(image, x.astype(np.float32), y.astype(np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    x, y = x.astype(np.float32), y.astype(np.float32)
+    return cv2.remap(image, x, y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
 def warped_to_left_t0(sample):
@@ -174,6 +175,8 @@ def test_names_and_indexing():
 def test_bad_arguments_are_named():
     with pytest.raises(ValueError, match="32x96"):
         SyntheticScenes(1, 32, 96)
+    with pytest.raises(ValueError, match="seed"):
+        SyntheticScenes(1, seed=-1)
     with pytest.raises(ValueError, match="brightness"):
         SyntheticScenes(1, brightness=2.0)
 

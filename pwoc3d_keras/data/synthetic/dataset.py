@@ -82,6 +82,8 @@ class SyntheticScenes(collections.abc.Sequence):
         self.num_samples = operator.index(num_samples)
         if self.num_samples < 0:
             raise ValueError(f"num_samples must be >= 0, got {num_samples}")
+        if operator.index(seed) < 0:
+            raise ValueError(f"seed must be >= 0, got {seed}")
         if height < MIN_SIZE or width < MIN_SIZE:
             raise ValueError(f"image size must be at least {MIN_SIZE}x{MIN_SIZE}, got {height}x{width}")
         self.height, self.width, self.seed = int(height), int(width), int(seed)
