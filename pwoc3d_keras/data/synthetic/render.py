@@ -39,17 +39,22 @@ def cast_rays(scene, view, x, y):
         candidates = _candidate_rays(plane, item.shape, rx, ry)
         hit_depth, hit_p, hit_q = intersect(plane, rx[candidates], ry[candidates])
         nearer = (hit_depth > _NEAR) & (hit_depth < depth[candidates]) & item.shape.contains(hit_p, hit_q)
-        for target, values in ((depth, hit_depth), (surface, index), (p, hit_p), (q, hit_q)):
-            _assign(target, candidates, nearer, values)
+        _assign(((depth, hit_depth), (surface, index), (p, hit_p), (q, hit_q)), candidates, nearer)
     return Hits(surface, depth, p, q)
 
 
-def _assign(target, candidates, chosen, values):
-    """target[candidates][chosen] = values[chosen], in place; values may be a scalar."""
+def _assign(pairs, candidates, chosen):
+    """target[candidates][chosen] = values[chosen] in place, for each (target, values) pair.
+
+    `values` may be a scalar; `candidates` Ellipsis means all rays.
+    """
     if candidates is Ellipsis:
-        np.copyto(target, values, where=chosen)
-    else:
-        target[candidates[chosen]] = values[chosen] if np.ndim(values) else values
+        for target, values in pairs:
+            np.copyto(target, values, where=chosen)
+        return
+    rows = candidates[chosen]
+    for target, values in pairs:
+        target[rows] = values[chosen] if np.ndim(values) else values
 
 
 def intersect(plane, rx, ry):
