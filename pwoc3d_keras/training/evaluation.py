@@ -40,7 +40,8 @@ def _per_pixel(gt, valid, prediction):
         "Fl": (flow_error, np.linalg.norm(gt[..., 0:2], axis=-1), (valid[..., 0] > 0) & (valid[..., 1] > 0)),
     }
     result = {
-        c: (e, (e > OUTLIER_PIXELS) & (e > OUTLIER_FRACTION * magnitude), v) for c, (e, magnitude, v) in components.items()
+        c: (e, (e > OUTLIER_PIXELS) & (e > OUTLIER_FRACTION * magnitude), v)
+        for c, (e, magnitude, v) in components.items()
     }
     any_outlier = result["D1"][1] | result["D2"][1] | result["Fl"][1]
     result["SF"] = (np.linalg.norm(error, axis=-1), any_outlier, np.all(valid > 0, axis=-1))
@@ -63,7 +64,7 @@ class SceneFlowEvaluator:
 
     def _add(self, key, values, mask):
         total, count = self._sums.get(key, (0.0, 0))
-        self._sums[key] = (total + float(np.sum(values[mask], dtype=np.float64)), count + int(np.count_nonzero(mask)))
+        self._sums[key] = (total + float(np.sum(values[mask])), count + int(np.count_nonzero(mask)))
 
     def update(self, gt, valid, prediction, foreground=None):
         gt, valid, prediction = (np.asarray(a, np.float64) for a in (gt, valid, prediction))
@@ -115,8 +116,12 @@ def format_table(results_by_method):
     keys = {key for results in results_by_method.values() for key in results}
     columns = [(key, header) for key, header in (*_EPE_COLUMNS, *_OUTLIER_COLUMNS) if key in keys]
     rows = [["method", *(header for _, header in columns)]]
-    rows += [[method, *(_cell(results.get(key)) for key, _ in columns)] for method, results in results_by_method.items()]
+    for method, results in results_by_method.items():
+        rows.append([method, *(_cell(results.get(key)) for key, _ in columns)])
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
-    lines = ["  ".join([row[0].ljust(widths[0]), *(cell.rjust(w) for cell, w in zip(row[1:], widths[1:]))]) for row in rows]
+    lines = [
+        "  ".join([row[0].ljust(widths[0]), *(cell.rjust(w) for cell, w in zip(row[1:], widths[1:]))])
+        for row in rows
+    ]
     lines.insert(1, "-" * len(lines[0]))
     return "\n".join(lines)

@@ -46,10 +46,14 @@ def _resize_to(images, reference):
 
     Half-pixel centres, no antialiasing (TF2 `image.resize`, as the authors);
     values are not rescaled. Both sizes must be static, as `keras.ops.image.resize`
-    requires.
+    requires (in a TF graph: a dataset whose elements have a fixed height and width).
     """
-    size = tuple(reference.shape[1:3])
-    if tuple(images.shape[1:3]) == size:
+    size, own_size = tuple(reference.shape[1:3]), tuple(images.shape[1:3])
+    if None in (*size, *own_size):
+        raise ValueError(
+            f"the loss needs static heights and widths; got shapes {tuple(images.shape)} and {tuple(reference.shape)}"
+        )
+    if own_size == size:
         return images
     return ops.image.resize(images, size, interpolation="bilinear", antialias=False)
 
@@ -87,7 +91,9 @@ class MultiScaleLevelLoss(keras.losses.Loss):
     Returns from `call`: (batch,) per-sample losses.
     """
 
-    def __init__(self, pixel_reduction="mean", name="multiscale_level_loss", reduction="sum_over_batch_size", dtype=None):
+    def __init__(
+        self, pixel_reduction="mean", name="multiscale_level_loss", reduction="sum_over_batch_size", dtype=None
+    ):
         if pixel_reduction not in PIXEL_REDUCTIONS:
             raise ValueError(f"pixel_reduction must be one of {PIXEL_REDUCTIONS}; got {pixel_reduction!r}")
         super().__init__(name=name, reduction=reduction, dtype=dtype)
@@ -118,7 +124,9 @@ def multiscale_loss(variant="authors"):
         The model's other outputs ("scene_flow", "occlusion") get no loss.
     """
     if variant not in MULTISCALE_VARIANTS:
-        raise ValueError(f"unknown multi-scale loss variant {variant!r}; choose one of {tuple(MULTISCALE_VARIANTS)}")
+        raise ValueError(
+            f"unknown multi-scale loss variant {variant!r}; choose one of {tuple(MULTISCALE_VARIANTS)}"
+        )
     weights, pixel_reduction = MULTISCALE_VARIANTS[variant]
     losses = {key: MultiScaleLevelLoss(pixel_reduction, name=f"{key}_loss") for key in MULTISCALE_KEYS}
     return losses, dict(zip(MULTISCALE_KEYS, weights))

@@ -48,7 +48,8 @@ def _errors(y_true, y_pred):
 
 
 def _outlier(error, magnitude):
-    return ops.cast(ops.logical_and(error > OUTLIER_PIXELS, error > OUTLIER_FRACTION * magnitude), error.dtype)
+    flagged = ops.logical_and(error > OUTLIER_PIXELS, error > OUTLIER_FRACTION * magnitude)
+    return ops.cast(flagged, error.dtype)
 
 
 def _region_mask(y_true, region):
@@ -66,7 +67,9 @@ def _check_shapes(y_true, y_pred, metric_name):
             f"{metric_name}: expected y_true (batch, height, width, {TARGET_CHANNELS}) and y_pred "
             f"(batch, height, width, 4); got {tuple(y_true.shape)} and {tuple(y_pred.shape)}"
         )
-    if None not in (*y_true.shape[1:3], *y_pred.shape[1:3]) and tuple(y_true.shape[1:3]) != tuple(y_pred.shape[1:3]):
+    sizes = tuple(y_true.shape[1:3]), tuple(y_pred.shape[1:3])
+    # Unknown sizes (TF graphs) cannot be compared here.
+    if None not in (*sizes[0], *sizes[1]) and sizes[0] != sizes[1]:
         raise ValueError(
             f"{metric_name}: the prediction must have the ground truth's size; got y_true shape "
             f"{tuple(y_true.shape)} and y_pred shape {tuple(y_pred.shape)} (resize the prediction first)"
@@ -152,4 +155,5 @@ def scene_flow_metrics(regions=("all",)):
     suffixed "_bg" / "_fg" for those regions), for
     `model.compile(metrics={"scene_flow": scene_flow_metrics(...)})`.
     """
-    return [EndPointError(c) for c in COMPONENTS] + [OutlierRate(c, region) for region in regions for c in COMPONENTS]
+    end_point_errors = [EndPointError(c) for c in COMPONENTS]
+    return end_point_errors + [OutlierRate(c, region) for region in regions for c in COMPONENTS]

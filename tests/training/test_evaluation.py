@@ -106,7 +106,8 @@ def test_format_table():
     zero = SceneFlowEvaluator()
     gt, valid, _, foreground = _first_frame()
     zero.update(gt, valid, np.zeros_like(gt), foreground)
-    table = format_table({"PWOC-3D": pwoc.results(), "zero motion": zero.results(), "flow only": {"epe_fl": 1.5}})
+    results_by_method = {"PWOC-3D": pwoc.results(), "zero motion": zero.results(), "flow only": {"epe_fl": 1.5}}
+    table = format_table(results_by_method)
     lines = table.splitlines()
     assert lines[0].split() == [
         "method", "EPE", "D1", "EPE", "D2", "EPE", "Fl", "EPE", "SF",
@@ -116,7 +117,9 @@ def test_format_table():
     ]
     assert set(lines[1]) == {"-"}
     assert len({len(line) for line in lines}) == 1
-    assert lines[2].split()[:9] == ["PWOC-3D", "2.67", "0.00", "1.67", "4.50", "33.33", "0.00", "33.33", "50.00"]
+    assert lines[2].split()[:9] == [
+        "PWOC-3D", "2.67", "0.00", "1.67", "4.50", "33.33", "0.00", "33.33", "50.00"
+    ]
     assert lines[3].startswith("zero motion")
     assert lines[4].split()[:5] == ["flow", "only", "n/a", "n/a", "1.50"]
     assert "EPE" not in format_table({"x": {"outliers_sf": 1.0}}).replace("n/a", "")

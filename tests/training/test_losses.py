@@ -58,6 +58,11 @@ def _fine_tuning_reference(y_true, prediction):
     return np.array(per_sample)
 
 
+def _per_sample(loss, y_true, y_pred):
+    """The (batch,) values of `loss` before Keras' batch reduction."""
+    return ops.convert_to_numpy(loss.call(ops.convert_to_tensor(y_true), ops.convert_to_tensor(y_pred)))
+
+
 def test_cv2_reference_matches_tf():
     import tensorflow as tf
 
@@ -74,7 +79,7 @@ def test_level_loss_matches_numpy(size, pixel_reduction):
     y_true = _targets(rng)
     estimate = rng.normal(scale=0.5, size=(2, *size, 4)).astype(np.float32)
     loss = MultiScaleLevelLoss(pixel_reduction)
-    per_sample = ops.convert_to_numpy(loss.call(ops.convert_to_tensor(y_true), ops.convert_to_tensor(estimate)))
+    per_sample = _per_sample(loss, y_true, estimate)
     expected = _level_loss_reference(y_true, estimate, pixel_reduction)
     np.testing.assert_allclose(per_sample, expected, rtol=1e-5)
     np.testing.assert_allclose(float(loss(y_true, estimate)), expected.mean(), rtol=1e-5)
@@ -95,7 +100,7 @@ def test_fine_tuning_loss_matches_numpy(pred_size):
     rng = np.random.default_rng(3)
     y_true = _targets(rng, valid_fraction=0.8)
     prediction = rng.normal(scale=10.0, size=(2, *pred_size, 4)).astype(np.float32)
-    per_sample = ops.convert_to_numpy(FineTuningLoss().call(ops.convert_to_tensor(y_true), ops.convert_to_tensor(prediction)))
+    per_sample = _per_sample(FineTuningLoss(), y_true, prediction)
     np.testing.assert_allclose(per_sample, _fine_tuning_reference(y_true, prediction), rtol=1e-5)
 
 
@@ -106,7 +111,7 @@ def test_fine_tuning_loss_sample_without_valid_pixel_is_zero():
     y_true[0, :, :, 7] = 0.0
     y_true[0, 0, 0, 4:8] = 1.0
     prediction = np.zeros((2, *GT_SIZE, 4), np.float32)
-    per_sample = ops.convert_to_numpy(FineTuningLoss().call(ops.convert_to_tensor(y_true), ops.convert_to_tensor(prediction)))
+    per_sample = _per_sample(FineTuningLoss(), y_true, prediction)
     expected_first = (np.sum(np.abs(y_true[0, 0, 0, 0:4])) / 20.0 + 0.01) ** 0.4
     np.testing.assert_allclose(per_sample, [expected_first, 0.0], rtol=1e-5)
 
@@ -174,13 +179,17 @@ def test_bad_arguments_are_named():
         MultiScaleLevelLoss("max")
     with pytest.raises(ValueError, match=r"9 channels.*\(2, 8, 12, 4\)"):
         FineTuningLoss()(np.zeros((2, 8, 12, 4), np.float32), np.zeros((2, 8, 12, 4), np.float32))
+    # A traced graph without fixed sizes (TF) cannot be resized by keras.ops.
+    with pytest.raises(ValueError, match=r"static.*\(None, None, None, 4\)"):
+        FineTuningLoss().call(keras.KerasTensor((None, None, None, 9)), keras.KerasTensor((None, None, None, 4)))
 
 
 def _tiny_model():
     """Dict outputs named like the network's: levels at 1/4 ... 1/64 of (64, 64)."""
     images = keras.Input((64, 64, 3))
     features = keras.layers.Conv2D(4, 3, strides=4, padding="same", name="level_2")(images)
-    outputs = {"level_2": features, SCENE_FLOW_KEY: keras.layers.UpSampling2D(4, interpolation="bilinear", name=SCENE_FLOW_KEY)(features)}
+    upsampling = keras.layers.UpSampling2D(4, interpolation="bilinear", name=SCENE_FLOW_KEY)
+    outputs = {"level_2": features, SCENE_FLOW_KEY: upsampling(features)}
     for level in (3, 4, 5, 6):
         features = keras.layers.Conv2D(4, 3, strides=2, padding="same", name=f"level_{level}")(features)
         outputs[f"level_{level}"] = features
@@ -203,6 +212,8 @@ def test_compile_and_fit_with_dict_losses(variant):
 
     outputs = model.predict(images, verbose=0)
     pixel_reduction = "mean" if variant == "authors" else "sum"
-    expected = sum(weights[key] * _level_loss_reference(y_true, outputs[key], pixel_reduction).mean() for key in MULTISCALE_KEYS)
+    expected = sum(
+        weights[key] * _level_loss_reference(y_true, outputs[key], pixel_reduction).mean() for key in MULTISCALE_KEYS
+    )
     evaluated = model.evaluate(images, targets, batch_size=2, verbose=0, return_dict=True)
     assert evaluated["loss"] == pytest.approx(expected, rel=1e-4)

@@ -33,10 +33,14 @@ HAND_RESULTS = {
 }
 
 
+def _value(metric):
+    return float(ops.convert_to_numpy(metric.result()))
+
+
 def _results(metrics, y_true, y_pred):
     for metric in metrics:
         metric.update_state(y_true, y_pred)
-    return {metric.name: float(ops.convert_to_numpy(metric.result())) for metric in metrics}
+    return {metric.name: _value(metric) for metric in metrics}
 
 
 def test_hand_computed_frame():
@@ -95,7 +99,7 @@ def test_random_batches_match_numpy_and_pool_pixels(component, region):
         for batch_true, batch_pred in batches:
             metric.update_state(batch_true, batch_pred)
         expected = _reference(y_true, y_pred, component, region, outliers)
-        assert float(ops.convert_to_numpy(metric.result())) == pytest.approx(expected, rel=1e-5)
+        assert _value(metric) == pytest.approx(expected, rel=1e-5)
 
 
 def test_reset_state_and_no_valid_pixel():
@@ -103,10 +107,10 @@ def test_reset_state_and_no_valid_pixel():
     metric = OutlierRate("SF")
     metric.update_state(y_true, y_pred)
     metric.reset_state()
-    assert float(ops.convert_to_numpy(metric.result())) == 0.0
+    assert _value(metric) == 0.0
     y_true[..., 4:8] = 0.0
     metric.update_state(y_true, y_pred)
-    assert float(ops.convert_to_numpy(metric.result())) == 0.0
+    assert _value(metric) == 0.0
 
 
 def test_sample_weight_weights_whole_samples():
@@ -116,7 +120,7 @@ def test_sample_weight_weights_whole_samples():
     weighted.update_state(y_true, y_pred, sample_weight=np.array([0.0, 1.0], np.float32))
     second_only = EndPointError("Fl")
     second_only.update_state(y_true[1:], y_pred[1:])
-    assert float(ops.convert_to_numpy(weighted.result())) == pytest.approx(float(ops.convert_to_numpy(second_only.result())), rel=1e-6)
+    assert _value(weighted) == pytest.approx(_value(second_only), rel=1e-6)
 
 
 def test_names_and_bad_arguments():
@@ -131,10 +135,12 @@ def test_names_and_bad_arguments():
     with pytest.raises(ValueError, match="'occluded'"):
         OutlierRate("D1", "occluded")
     with pytest.raises(ValueError, match=r"\(1, 2, 2, 9\).*\(1, 4, 4, 4\)"):
-        EndPointError("D1").update_state(np.zeros((1, 2, 2, 9), np.float32), np.zeros((1, 4, 4, 4), np.float32))
+        EndPointError("D1").update_state(np.zeros((1, 2, 2, 9), "float32"), np.zeros((1, 4, 4, 4), "float32"))
 
 
-@pytest.mark.parametrize("metric", [EndPointError("SF"), OutlierRate("D2", "bg", name="d2_bg")], ids=["epe", "outliers"])
+@pytest.mark.parametrize(
+    "metric", [EndPointError("SF"), OutlierRate("D2", "bg", name="d2_bg")], ids=["epe", "outliers"]
+)
 def test_serialization_round_trip(metric):
     restored = keras.saving.deserialize_keras_object(keras.saving.serialize_keras_object(metric))
     assert type(restored) is type(metric)
@@ -155,12 +161,16 @@ def test_compiled_metrics_on_the_scene_flow_output():
         "level_2": keras.layers.Conv2D(4, 3, strides=4, padding="same", name="level_2")(inputs),
     }
     model = keras.Model(inputs, outputs)
-    model.compile("adam", loss={SCENE_FLOW_KEY: FineTuningLoss()}, metrics={SCENE_FLOW_KEY: scene_flow_metrics(("all", "fg"))})
+    model.compile(
+        "adam", loss={SCENE_FLOW_KEY: FineTuningLoss()}, metrics={SCENE_FLOW_KEY: scene_flow_metrics(("all", "fg"))}
+    )
     # With compiled metrics Keras 3.15 looks up a target for every output
     # (KeyError otherwise), even one without loss or metric, which ignores it.
     targets = {SCENE_FLOW_KEY: y_true, "level_2": y_true}
     model.fit(images, targets, batch_size=2, epochs=1, verbose=0)
     y_pred = model.predict(images, verbose=0)[SCENE_FLOW_KEY]
     results = model.evaluate(images, targets, batch_size=2, verbose=0, return_dict=True)
-    assert results[f"{SCENE_FLOW_KEY}_epe_fl"] == pytest.approx(_reference(y_true, y_pred, "Fl", "all", False), rel=1e-4)
-    assert results[f"{SCENE_FLOW_KEY}_outliers_d1_fg"] == pytest.approx(_reference(y_true, y_pred, "D1", "fg", True), abs=1e-3)
+    epe_fl = _reference(y_true, y_pred, "Fl", "all", False)
+    outliers_d1_fg = _reference(y_true, y_pred, "D1", "fg", True)
+    assert results[f"{SCENE_FLOW_KEY}_epe_fl"] == pytest.approx(epe_fl, rel=1e-4)
+    assert results[f"{SCENE_FLOW_KEY}_outliers_d1_fg"] == pytest.approx(outliers_d1_fg, abs=1e-3)
