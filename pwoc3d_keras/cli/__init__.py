@@ -1,0 +1,49 @@
+"""The `pwoc3d` command: convert, train, evaluate, predict, visualize, export.
+
+Each subcommand lives in its own module with `add_parser(subparsers)` and
+`run(args) -> int`. Exit codes: 0 success, 1 runtime failure, 2 bad usage or
+bad input (a missing file, weights of another network, an existing output
+without --overwrite).
+"""
+
+import argparse
+import importlib
+import os
+import sys
+
+SUBCOMMANDS = ("convert",)
+EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(
+        prog="pwoc3d",
+        description=(
+            "PWOC-3D stereo scene flow (u, v, d0, d1 from left/right images at t and t+1) "
+            "in Keras 3. Set KERAS_BACKEND=tensorflow|jax|torch to choose the backend."
+        ),
+    )
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in SUBCOMMANDS:
+        module = importlib.import_module(f"pwoc3d_keras.cli.{name}")
+        module.add_parser(subparsers)
+    return parser
+
+
+def main(argv=None):
+    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
+    args = build_parser().parse_args(argv)
+    from pwoc3d_keras.errors import PWOC3DError
+
+    try:
+        return args.run(args)
+    except (PWOC3DError, FileNotFoundError, FileExistsError) as error:
+        print(f"pwoc3d {args.command}: error: {error}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"pwoc3d {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

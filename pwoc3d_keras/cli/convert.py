@@ -1,0 +1,43 @@
+"""`pwoc3d convert`: the authors' TF2 checkpoint to Keras weights or a .keras model."""
+
+import os
+
+from pwoc3d_keras.cli import EXIT_OK
+
+
+def add_parser(subparsers):
+    parser = subparsers.add_parser(
+        "convert",
+        help="convert an authors' checkpoint to .weights.h5 or .keras",
+        description=(
+            "Read a checkpoint of the authors' TensorFlow 2 implementation "
+            "(NAME.index + NAME.data-00000-of-00001, as published for KITTI and "
+            "FlyingThings3D) and write it as Keras weights (.weights.h5) or a whole "
+            "Keras model (.keras). The variant (with or without occlusion) and the "
+            "mean pixel are taken from the checkpoint."
+        ),
+    )
+    parser.add_argument("checkpoint", help="checkpoint prefix (e.g. data/pwoc3d-kitti), its .index file, or its folder")
+    parser.add_argument("-o", "--output", required=True, help="output file ending in .weights.h5 or .keras")
+    parser.add_argument("--overwrite", action="store_true", help="replace the output if it exists")
+    parser.set_defaults(run=run)
+
+
+def run(args):
+    from pwoc3d_keras.errors import PWOC3DError
+    from pwoc3d_keras.io.atomic import atomic_path
+    from pwoc3d_keras.models import load_pwoc3d
+
+    if not args.output.endswith((".weights.h5", ".keras")):
+        raise PWOC3DError(f"output must end in .weights.h5 or .keras, got {args.output}")
+    if os.path.exists(args.output) and not args.overwrite:
+        raise FileExistsError(f"{args.output} exists; pass --overwrite to replace it")
+    model = load_pwoc3d(args.checkpoint)
+    with atomic_path(args.output) as tmp:
+        if args.output.endswith(".weights.h5"):
+            model.save_weights(tmp)
+        else:
+            model.save(tmp)
+    print(f"wrote {args.output} (PWOC-3D {model.pwoc3d_config.variant}, "
+          f"{model.count_params():,} parameters)")
+    return EXIT_OK

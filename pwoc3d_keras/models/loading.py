@@ -1,0 +1,85 @@
+"""Build a PWOC-3D model from any weights file our users have."""
+
+import os
+
+import h5py
+import keras
+
+from pwoc3d_keras.errors import CheckpointError
+from pwoc3d_keras.models.checkpoint import (
+    assign_checkpoint,
+    checkpoint_variant,
+    read_checkpoint,
+    resolve_checkpoint,
+)
+from pwoc3d_keras.models.config import PWOC3DConfig
+from pwoc3d_keras.models.pwoc3d import PWOC3D
+
+
+def _count_arrays(path):
+    """The number of weight arrays in a Keras `.weights.h5` file."""
+    count = 0
+
+    def visit(_, item):
+        nonlocal count
+        count += isinstance(item, h5py.Dataset)
+
+    with h5py.File(path, "r") as f:
+        f.visititems(visit)
+    return count
+
+
+def _model_for_weights(path):
+    """A model of the variant whose weights `path` holds.
+
+    Keras weight files address layers by class and position, not by name,
+    so the variant is recognised by the number of arrays; variants are tried
+    from the most common one.
+    """
+    count = _count_arrays(path)
+    counts = {}
+    for variant in ("full", "fpn", "basic"):
+        model = PWOC3D(PWOC3DConfig(variant=variant))
+        counts[variant] = len(model.weights)
+        if counts[variant] == count:
+            return model
+    raise CheckpointError(
+        f"weights file {path} holds {count} arrays, which matches no PWOC-3D variant "
+        f"({', '.join(f'{v}: {n}' for v, n in counts.items())})"
+    )
+
+
+def load_pwoc3d(path, config=None):
+    """Load PWOC-3D from `path`, whichever of our users' formats it is in.
+
+    - `model.keras`: a saved Keras model (architecture and weights);
+    - `model.weights.h5`: Keras weights; the variant is recognised from the file;
+    - the authors' TF2 checkpoint: its prefix (`.../pwoc3d-kitti`), its
+      `.index` file, or the folder with its `checkpoint` file; the variant
+      (with or without occlusion) and the mean pixel come from the checkpoint.
+
+    `config` (a PWOC3DConfig) overrides the variant read off the file, e.g.
+    to set `rescale_output`. Raises FileNotFoundError naming a missing path
+    and CheckpointError for weights of another network.
+    """
+    path = os.fspath(path)
+    if path.endswith(".keras"):
+        if not os.path.isfile(path):
+            raise FileNotFoundError(f"model file not found: {path}")
+        return keras.saving.load_model(path)
+    if path.endswith(".weights.h5"):
+        if not os.path.isfile(path):
+            raise FileNotFoundError(f"weights file not found: {path}")
+        model = PWOC3D(config) if config is not None else _model_for_weights(path)
+        model.load_weights(path)
+        return model
+    prefix = resolve_checkpoint(path)
+    if not os.path.exists(prefix + ".index"):
+        raise FileNotFoundError(
+            f"no weights at {path}: expected a .keras or .weights.h5 file, or an "
+            f"authors' checkpoint ({prefix}.index)"
+        )
+    tensors = read_checkpoint(prefix)
+    model = PWOC3D(config or PWOC3DConfig(variant=checkpoint_variant(tensors)))
+    assign_checkpoint(model, tensors, source=f"checkpoint {prefix}")
+    return model
