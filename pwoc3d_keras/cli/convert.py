@@ -2,6 +2,8 @@
 
 import os
 
+import numpy as np
+
 from pwoc3d_keras.cli import EXIT_OK
 
 
@@ -38,6 +40,7 @@ def run(args):
             model.save_weights(tmp)
         else:
             model.save(tmp)
+    trainable = sum(int(np.prod(w.shape)) for w in model.trainable_weights)
     print(f"wrote {args.output} (PWOC-3D {model.pwoc3d_config.variant}, "
-          f"{model.count_params():,} parameters)")
+          f"{trainable:,} trainable parameters)")
     return EXIT_OK
