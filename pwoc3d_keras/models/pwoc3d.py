@@ -170,8 +170,11 @@ class PWOC3D(keras.Model):
         super().__init__(inputs=inputs, outputs=outputs, **kwargs)
         self.pwoc3d_config = config
 
-    def call(self, inputs, training=None, mask=None):
-        return super().call(as_image_dict(inputs), training=training, mask=mask)
+    def __call__(self, inputs, *args, **kwargs):
+        # Before Keras' own input checks, so that a wrong number of images
+        # gets our message, and a list is keyed in IMAGE_KEYS order rather
+        # than Keras' sorted-key order.
+        return super().__call__(as_image_dict(inputs), *args, **kwargs)
 
     def get_config(self):
         return {"config": self.pwoc3d_config.to_dict(), "name": self.name, "trainable": self.trainable}

@@ -1,0 +1,157 @@
+"""The PWOC-3D model against the authors' reference outputs, and its contract."""
+
+import numpy as np
+import pytest
+
+import keras
+
+from pwoc3d_keras.constants import IMAGE_KEYS, MULTISCALE_KEYS, OCCLUSION_KEY, SCENE_FLOW_KEY
+from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, PWOC3DLayer, load_pwoc3d
+from reference import CROPS, checkpoint_prefix, frame, reference_outputs, relative_error
+
+pytestmark = pytest.mark.multibackend
+
+# The issue's bound: max abs difference <= 1e-4 of the array's max magnitude.
+FIDELITY = 1e-4
+
+
+@pytest.fixture(scope="module")
+def official(fixtures_dir):
+    return load_pwoc3d(checkpoint_prefix(fixtures_dir))
+
+
+@pytest.fixture(scope="module")
+def expected(fixtures_dir):
+    return reference_outputs(fixtures_dir)
+
+
+def random_images(batch=1, height=64, width=128, seed=0):
+    rng = np.random.default_rng(seed)
+    return {key: rng.random((batch, height, width, 3), dtype=np.float32) for key in IMAGE_KEYS}
+
+
+def test_full_frame_matches_the_authors(official, expected, fixtures_dir):
+    prediction = official.predict(frame(fixtures_dir), verbose=0)[SCENE_FLOW_KEY][0]
+    assert prediction.shape == expected["full_prediction"].shape == (375, 1242, 4)
+    assert relative_error(prediction, expected["full_prediction"]) <= FIDELITY
+
+
+@pytest.mark.parametrize("crop", sorted(CROPS))
+def test_crops_and_multiscale_estimates_match_the_authors(official, expected, fixtures_dir, crop):
+    outputs = official.predict(frame(fixtures_dir, *CROPS[crop]), verbose=0)
+    assert relative_error(outputs[SCENE_FLOW_KEY][0], expected[f"{crop}_prediction"]) <= FIDELITY
+    for key in MULTISCALE_KEYS:
+        reference = expected[f"{crop}_{key.replace('_', '')}"]
+        assert outputs[key][0].shape == reference.shape, key
+        assert relative_error(outputs[key][0], reference) <= FIDELITY, key
+
+
+def test_mean_pixel_comes_from_the_checkpoint(official):
+    mean_pixel = keras.ops.convert_to_numpy(official.get_layer("preprocessing").mean_pixel)
+    np.testing.assert_allclose(mean_pixel, [0.3791041, 0.39846687, 0.38367166], rtol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "variant, count", [("full", 8_046_625), ("fpn", 5_900_404), ("basic", 4_855_584)]
+)
+def test_trainable_parameters(variant, count):
+    model = PWOC3D(PWOC3DConfig(variant=variant))
+    assert sum(int(np.prod(w.shape)) for w in model.trainable_weights) == count
+
+
+def test_outputs_and_their_shapes():
+    outputs = PWOC3D()(random_images(batch=2, height=100, width=130))
+    assert tuple(outputs[SCENE_FLOW_KEY].shape) == (2, 100, 130, 4)
+    # 100 x 130 runs at 128 x 128: level l is 128 / 2**l on each side.
+    for level, key in zip((6, 5, 4, 3, 2), MULTISCALE_KEYS):
+        assert tuple(outputs[key].shape) == (2, 128 // 2**level, 128 // 2**level, 4)
+    masks = keras.ops.convert_to_numpy(outputs[OCCLUSION_KEY])
+    assert masks.shape == (2, 32, 32, 3)
+    assert masks.min() >= 0.0 and masks.max() <= 1.0
+
+
+def test_variants_without_occlusion_have_no_masks():
+    for variant in ("fpn", "basic"):
+        assert OCCLUSION_KEY not in PWOC3D(PWOC3DConfig(variant=variant)).output_names
+
+
+def test_one_feature_tower_serves_all_four_images():
+    model = PWOC3D()
+    tower = model.get_layer("feature_pyramid_network")
+    assert len(tower._inbound_nodes) == 4
+    towers = [layer for layer in model.layers if layer.name.startswith("feature_pyramid")]
+    assert towers == [tower]
+
+
+def test_a_list_in_image_key_order_equals_the_dict(official):
+    images = random_images()
+    as_dict = official(images)[SCENE_FLOW_KEY]
+    as_list = official([images[key] for key in IMAGE_KEYS])[SCENE_FLOW_KEY]
+    np.testing.assert_array_equal(keras.ops.convert_to_numpy(as_dict), keras.ops.convert_to_numpy(as_list))
+
+
+def test_rescaled_output_multiplies_by_the_resize_ratio(fixtures_dir):
+    images = frame(fixtures_dir)
+    plain = load_pwoc3d(checkpoint_prefix(fixtures_dir))
+    rescaled = load_pwoc3d(checkpoint_prefix(fixtures_dir), PWOC3DConfig(rescale_output=True))
+    a = plain.predict(images, verbose=0)[SCENE_FLOW_KEY]
+    b = rescaled.predict(images, verbose=0)[SCENE_FLOW_KEY]
+    # 375 x 1242 runs at 384 x 1216.
+    np.testing.assert_allclose(b, a * np.array([1242 / 1216, 375 / 384, 1242 / 1216, 1242 / 1216]), rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.parametrize(
+    "images, message",
+    [
+        (lambda x: [x[k] for k in IMAGE_KEYS[:3]], "exactly four images"),
+        (lambda x: [x[k] for k in IMAGE_KEYS] + [x["left_t0"]], "exactly four images"),
+        (lambda x: {k: x[k] for k in IMAGE_KEYS[:3]}, "exactly the four images"),
+        (lambda x: {**x, "right_t1": x["right_t1"][:, :, :96]}, "same size"),
+        (lambda x: {**x, "left_t1": x["left_t1"][..., :1]}, "'left_t1' must have shape"),
+        (lambda x: {k: v[:, :, :60] for k, v in x.items()}, "width 60"),
+        (lambda x: {k: v[:, :40] for k, v in x.items()}, "height 40"),
+    ],
+)
+def test_bad_input_gets_a_clear_error(images, message):
+    with pytest.raises(ValueError, match=message):
+        PWOC3D(PWOC3DConfig(variant="basic"))(images(random_images()))
+
+
+def test_config_round_trip():
+    config = PWOC3DConfig(variant="fpn", search_range=3, mean_pixel=(0.1, 0.2, 0.3), rescale_output=True)
+    assert PWOC3DConfig.from_dict(config.to_dict()) == config
+    model = PWOC3D(config)
+    assert PWOC3D.from_config(model.get_config()).pwoc3d_config == config
+    with pytest.raises(ValueError, match="variant"):
+        PWOC3DConfig(variant="pwc")
+
+
+def test_keras_file_round_trip(official, tmp_path):
+    path = tmp_path / "pwoc3d.keras"
+    official.save(path)
+    loaded = keras.saving.load_model(path)
+    assert isinstance(loaded, PWOC3D)
+    images = random_images(seed=1)
+    a, b = official.predict(images, verbose=0), loaded.predict(images, verbose=0)
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_layer_inside_a_user_model_round_trips(tmp_path):
+    inputs = {key: keras.Input((None, None, 3), name=key) for key in IMAGE_KEYS}
+    scene_flow = PWOC3DLayer(PWOC3DConfig(variant="fpn"))(inputs)
+    head = keras.layers.Conv2D(2, 3, padding="same", name="head")(scene_flow)
+    user = keras.Model(inputs, {"scene_flow": scene_flow, "head": head})
+    images = random_images(batch=2, seed=2)
+    before = user.predict(images, verbose=0)
+    user.save(tmp_path / "user.keras")
+    after = keras.saving.load_model(tmp_path / "user.keras").predict(images, verbose=0)
+    for key in before:
+        np.testing.assert_array_equal(before[key], after[key], err_msg=key)
+
+
+def test_layer_returns_all_outputs_on_request():
+    layer = PWOC3DLayer(return_all=True)
+    outputs = layer(random_images())
+    assert set(outputs) == {SCENE_FLOW_KEY, OCCLUSION_KEY, *MULTISCALE_KEYS}
+    assert PWOC3DLayer.from_config(layer.get_config()).return_all
