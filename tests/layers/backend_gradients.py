@@ -32,7 +32,7 @@ def gradient(fn, x):
     if backend == "jax":
         import jax
 
-        return np.asarray(jax.grad(fn)(jax.numpy.asarray(x)))
+        return np.asarray(jax.jit(jax.grad(fn))(jax.numpy.asarray(x)))
     if backend == "torch":
         import torch
 

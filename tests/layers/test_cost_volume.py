@@ -1,0 +1,137 @@
+"""Tests of `pwoc3d_keras.layers.cost_volume` against NumPy loops written from the reference.
+
+The loops follow the channel layout of the reference document: 1D channel
+i = 0..2r compares f1(x, y) with w(x - i, y); 2D channel (a + r) * (2r + 1) + (b + r)
+compares f1(x, y) with w(x + b, y + a); w is zero outside the map and every
+channel mean is divided by the channel count K of the volume.
+"""
+
+import keras
+import numpy as np
+import pytest
+from keras import ops
+
+from backend_gradients import central_differences, gradient
+from pwoc3d_keras.layers.cost_volume import CostVolume, correlation, displacements
+
+pytestmark = pytest.mark.multibackend
+
+
+def _match(features, warped, b, y, x, yy, xx):
+    """Channel mean of f1(x, y) * w(xx, yy), zero where (xx, yy) lies outside the map."""
+    if 0 <= yy < warped.shape[1] and 0 <= xx < warped.shape[2]:
+        return np.mean(features[b, y, x].astype(np.float64) * warped[b, yy, xx])
+    return 0.0
+
+
+def _reference_1d(features, warped, search_range):
+    count = 2 * search_range + 1
+    out = np.zeros(features.shape[:3] + (count,))
+    for b, y, x in np.ndindex(features.shape[:3]):
+        for i in range(count):
+            out[b, y, x, i] = _match(features, warped, b, y, x, y, x - i) / count
+    return out
+
+
+def _reference_2d(features, warped, search_range):
+    side = 2 * search_range + 1
+    out = np.zeros(features.shape[:3] + (side * side,))
+    for b, y, x in np.ndindex(features.shape[:3]):
+        for a in range(-search_range, search_range + 1):
+            for c in range(-search_range, search_range + 1):
+                channel = (a + search_range) * side + (c + search_range)
+                out[b, y, x, channel] = _match(features, warped, b, y, x, y + a, x + c) / side**2
+    return out
+
+
+REFERENCES = {1: _reference_1d, 2: _reference_2d}
+
+
+def _cost_volume(features, warped, search_range, dimension):
+    layer = CostVolume(search_range=search_range, dimension=dimension)
+    return ops.convert_to_numpy(layer([ops.convert_to_tensor(features), ops.convert_to_tensor(warped)]))
+
+
+@pytest.mark.parametrize("search_range", [4, 2])
+@pytest.mark.parametrize("dimension", [1, 2])
+def test_matches_numpy_loop(dimension, search_range):
+    rng = np.random.default_rng(dimension * 10 + search_range)
+    # Fewer rows than the 2D search reaches, so some offsets see no pixel at all.
+    features, warped = rng.normal(size=(2, 2, 5, 11, 3)).astype(np.float32)
+    expected = REFERENCES[dimension](features, warped, search_range)
+    np.testing.assert_allclose(_cost_volume(features, warped, search_range, dimension), expected, atol=1e-6)
+
+
+def _unit_features(rng, shape):
+    """Random features of unit norm per pixel: a pixel correlates best with itself."""
+    features = rng.normal(size=shape)
+    return (features / np.linalg.norm(features, axis=-1, keepdims=True)).astype(np.float32)
+
+
+def test_1d_peak_of_a_shifted_copy_is_at_its_disparity():
+    rng = np.random.default_rng(5)
+    features = _unit_features(rng, (1, 4, 12, 8))
+    disparity = 3
+    # w(x') = f1(x' + 3), so f1(x) is found at w(x - 3): channel 3.
+    warped = np.roll(features, -disparity, axis=2)
+    volume = _cost_volume(features, warped, 4, 1)
+    inside = volume[:, :, disparity:]
+    assert np.all(np.argmax(inside, axis=-1) == disparity)
+    np.testing.assert_allclose(inside[..., disparity], 1.0 / (8 * 9), rtol=1e-5)
+
+
+def test_2d_peak_of_a_shifted_copy_is_at_its_offset():
+    rng = np.random.default_rng(6)
+    features = _unit_features(rng, (1, 10, 12, 8))
+    dy, dx = -2, 3
+    # w(x', y') = f1(x' - 3, y' + 2), so f1(x, y) is found at w(x + 3, y - 2).
+    warped = np.roll(features, (dy, dx), axis=(1, 2))
+    volume = _cost_volume(features, warped, 4, 2)
+    channel = (dy + 4) * 9 + (dx + 4)
+    inside = volume[:, -dy:, : 12 - dx]
+    assert np.all(np.argmax(inside, axis=-1) == channel)
+    np.testing.assert_allclose(inside[..., channel], 1.0 / (8 * 81), rtol=1e-5)
+
+
+def test_displacements_rejects_a_third_dimension():
+    with pytest.raises(ValueError, match="dimension must be 1 or 2, got 3"):
+        displacements(4, 3)
+
+
+@pytest.mark.parametrize("argument", ["features", "warped"])
+@pytest.mark.parametrize("dimension", [1, 2])
+def test_gradient_matches_finite_differences(dimension, argument):
+    rng = np.random.default_rng(7)
+    features, warped = rng.normal(size=(2, 1, 3, 4, 2)).astype(np.float32)
+    offsets = displacements(2, dimension)
+    weights = ops.convert_to_tensor(rng.normal(size=(1, 3, 4, len(offsets))).astype(np.float32))
+    if argument == "features":
+        point, other = features, ops.convert_to_tensor(warped)
+
+        def fn(tensor):
+            return ops.sum(correlation(tensor, other, offsets) * weights)
+    else:
+        point, other = warped, ops.convert_to_tensor(features)
+
+        def fn(tensor):
+            return ops.sum(correlation(other, tensor, offsets) * weights)
+
+    np.testing.assert_allclose(gradient(fn, point), central_differences(fn, point, 1e-2), atol=1e-4)
+
+
+def test_config_round_trip_and_keras_file(tmp_path):
+    rng = np.random.default_rng(8)
+    features, warped = rng.normal(size=(2, 2, 5, 7, 3)).astype(np.float32)
+    layer = CostVolume(search_range=2, dimension=1, name="cost_1d")
+    inputs = [ops.convert_to_tensor(features), ops.convert_to_tensor(warped)]
+    expected = ops.convert_to_numpy(layer(inputs))
+
+    clone = CostVolume.from_config(layer.get_config())
+    assert clone.get_config() == layer.get_config()
+    np.testing.assert_array_equal(ops.convert_to_numpy(clone(inputs)), expected)
+
+    assert keras.saving.get_registered_name(CostVolume) == "pwoc3d>CostVolume"
+    symbolic = [keras.Input(shape=features.shape[1:]), keras.Input(shape=warped.shape[1:])]
+    keras.Model(symbolic, layer(symbolic)).save(tmp_path / "cost_volume.keras")
+    loaded = keras.saving.load_model(tmp_path / "cost_volume.keras")
+    np.testing.assert_array_equal(ops.convert_to_numpy(loaded(inputs)), expected)
