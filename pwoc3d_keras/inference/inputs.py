@@ -1,0 +1,179 @@
+"""Find the image quadruples that a user points `pwoc3d predict` at, and check them before any work.
+
+Three layouts are understood:
+
+- four image files, in the order left t, right t, left t+1, right t+1; the
+  sample is named after the left t file;
+- a KITTI 2015 folder, `training/` or `testing/` (or the KITTI root holding
+  exactly one of them), with `image_2/` (left) and `image_3/` (right) frames
+  `NNNNNN_10.png` (t) and `NNNNNN_11.png` (t+1); samples are named
+  `NNNNNN_10` as the benchmark wants them;
+- a stereo sequence: a folder with `left/` and `right/` holding equally named
+  frames; frames are sorted by name, digit runs compared as numbers
+  (`frame2` before `frame10`), and each pair of consecutive frames t, t+1 is a
+  sample named after frame t.
+
+Every function here only reads; nothing is written.
+"""
+
+import errno
+import pathlib
+import re
+from collections.abc import Sequence
+from typing import NamedTuple
+
+from pwoc3d_keras.constants import IMAGE_KEYS
+from pwoc3d_keras.errors import PWOC3DError
+from pwoc3d_keras.io.images import read_image
+
+# The network's coarsest level (1/64) must hold at least one pixel.
+MIN_SIZE = 64
+_KITTI_SPLITS = ("training", "testing")
+_KITTI_FRAME = re.compile(r"^(\d{6})_10\.png$")
+
+
+class SampleFiles(NamedTuple):
+    """One quadruple on disk: its output name and the path of each image, keyed by IMAGE_KEYS."""
+
+    name: str
+    paths: dict
+
+
+def discover_samples(inputs):
+    """The samples of `inputs`: four image paths, or one folder of a known layout (module docstring).
+
+    Returns a list of `SampleFiles`, in order. Raises FileNotFoundError for
+    a missing path and PWOC3DError for a folder of no known layout or an
+    incomplete one (naming the folder and the missing frames).
+    """
+    inputs = [pathlib.Path(path) for path in inputs]
+    for path in inputs:
+        if not path.exists():
+            raise FileNotFoundError(errno.ENOENT, "no such input", str(path))
+    if len(inputs) == 4 and not any(path.is_dir() for path in inputs):
+        return [SampleFiles(inputs[0].stem, dict(zip(IMAGE_KEYS, inputs)))]
+    if len(inputs) == 1 and inputs[0].is_dir():
+        return _folder_samples(inputs[0])
+    raise PWOC3DError(
+        f"expected four image files (left_t0 right_t0 left_t1 right_t1) or one folder, "
+        f"got {len(inputs)} path(s): {' '.join(map(str, inputs))}"
+    )
+
+
+def check_samples(samples):
+    """Decode every image of `samples` once and check each quadruple; return their `(height, width)`.
+
+    Raises FileNotFoundError or FormatError naming a missing or undecodable
+    file, and PWOC3DError naming the sample, files and shapes when the four
+    images differ in size or are smaller than `MIN_SIZE`.
+    """
+    shapes = {}
+    sizes = []
+    for sample in samples:
+        for path in sample.paths.values():
+            if path not in shapes:
+                shapes[path] = read_image(path).shape[:2]
+        sample_shapes = {key: shapes[path] for key, path in sample.paths.items()}
+        if len(set(sample_shapes.values())) > 1:
+            listing = ", ".join(f"{key} {sample.paths[key]} {shape}" for key, shape in sample_shapes.items())
+            raise PWOC3DError(f"sample {sample.name}: the four images differ in size: {listing}")
+        height, width = sample_shapes[IMAGE_KEYS[0]]
+        if height < MIN_SIZE or width < MIN_SIZE:
+            raise PWOC3DError(
+                f"sample {sample.name}: images of {height}x{width} pixels ({sample.paths[IMAGE_KEYS[0]]}); "
+                f"PWOC-3D needs at least {MIN_SIZE}x{MIN_SIZE}"
+            )
+        sizes.append((height, width))
+    return sizes
+
+
+def read_sample(sample):
+    """The four images of a `SampleFiles`: a dict keyed by IMAGE_KEYS of float32 RGB `(height, width, 3)`."""
+    return {key: read_image(path) for key, path in sample.paths.items()}
+
+
+class ImageSamples(Sequence):
+    """The images of a list of `SampleFiles`, read when indexed (a sequence of sample dicts)."""
+
+    def __init__(self, samples):
+        self.samples = list(samples)
+        self.names = [sample.name for sample in self.samples]
+
+    def __len__(self):
+        return len(self.samples)
+
+    def __getitem__(self, index):
+        return read_sample(self.samples[index])
+
+
+def _folder_samples(folder):
+    if (folder / "image_2").is_dir() or (folder / "image_3").is_dir():
+        return _kitti_samples(folder)
+    if (folder / "left").is_dir() or (folder / "right").is_dir():
+        return _sequence_samples(folder)
+    splits = [folder / split for split in _KITTI_SPLITS if (folder / split / "image_2").is_dir()]
+    if len(splits) == 1:
+        return _kitti_samples(splits[0])
+    if splits:
+        raise PWOC3DError(f"{folder} holds both KITTI splits; pass {splits[0]} or {splits[1]}")
+    raise PWOC3DError(
+        f"{folder}: no known layout; expected KITTI image_2/ and image_3/ (or training/ or testing/ "
+        f"holding them), or a sequence with left/ and right/"
+    )
+
+
+def _kitti_samples(folder):
+    for side in ("image_2", "image_3"):
+        if not (folder / side).is_dir():
+            raise FileNotFoundError(errno.ENOENT, "KITTI folder not found", str(folder / side))
+    frames = sorted(match.group(1) for path in (folder / "image_2").iterdir()
+                    if (match := _KITTI_FRAME.match(path.name)))
+    if not frames:
+        raise PWOC3DError(f"{folder / 'image_2'}: no KITTI frames NNNNNN_10.png")
+    samples = []
+    for frame in frames:
+        paths = {
+            "left_t0": folder / "image_2" / f"{frame}_10.png",
+            "right_t0": folder / "image_3" / f"{frame}_10.png",
+            "left_t1": folder / "image_2" / f"{frame}_11.png",
+            "right_t1": folder / "image_3" / f"{frame}_11.png",
+        }
+        missing = [str(path) for path in paths.values() if not path.is_file()]
+        if missing:
+            raise PWOC3DError(f"KITTI frame {frame}_10 is incomplete: missing {', '.join(missing)}")
+        samples.append(SampleFiles(f"{frame}_10", paths))
+    return samples
+
+
+def _sequence_samples(folder):
+    left, right = _frame_names(folder / "left"), _frame_names(folder / "right")
+    if left != right:
+        only_left, only_right = sorted(set(left) - set(right)), sorted(set(right) - set(left))
+        raise PWOC3DError(
+            f"{folder}: left/ and right/ must hold equally named frames; only in left/: {only_left or 'none'}, "
+            f"only in right/: {only_right or 'none'}"
+        )
+    if len(left) < 2:
+        raise PWOC3DError(f"{folder}: a sequence needs at least two frames, found {len(left)}")
+    samples = []
+    for frame_t0, frame_t1 in zip(left, left[1:]):
+        paths = {
+            "left_t0": folder / "left" / frame_t0,
+            "right_t0": folder / "right" / frame_t0,
+            "left_t1": folder / "left" / frame_t1,
+            "right_t1": folder / "right" / frame_t1,
+        }
+        samples.append(SampleFiles(pathlib.Path(frame_t0).stem, paths))
+    return samples
+
+
+def _frame_names(folder):
+    """Names of the visible files in `folder`, in natural order."""
+    if not folder.is_dir():
+        raise FileNotFoundError(errno.ENOENT, "sequence folder not found", str(folder))
+    names = [path.name for path in folder.iterdir() if path.is_file() and not path.name.startswith(".")]
+    return sorted(names, key=_natural_key)
+
+
+def _natural_key(name):
+    return [(0, int(part), "") if part.isdigit() else (1, 0, part) for part in re.split(r"(\d+)", name) if part]
