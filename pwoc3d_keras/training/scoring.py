@@ -1,0 +1,51 @@
+"""Score a model over a dataset split next to the zero-motion estimate, frame by frame."""
+
+import numpy as np
+import keras
+
+from pwoc3d_keras.constants import IMAGE_KEYS, SCENE_FLOW_KEY
+from pwoc3d_keras.training.evaluation import SceneFlowEvaluator
+
+MODEL_ROW = "PWOC-3D"
+ZERO_ROW = "zero motion"
+
+
+def predict_sample(model, sample):
+    """The model's "scene_flow" (height, width, 4) for one sample dict, at batch 1."""
+    inputs = {key: np.asarray(sample[key], np.float32)[np.newaxis] for key in IMAGE_KEYS}
+    return np.asarray(model.predict_on_batch(inputs)[SCENE_FLOW_KEY][0])
+
+
+def score(model, source, limit=None, methods=None, verbose=1):
+    """EPE and outlier rates of `model` and of zero motion over `source`.
+
+    Args:
+        model: a PWOC-3D model, or None to score only `methods` and zero motion.
+        source: a dataset sequence whose samples carry `scene_flow` and `valid`;
+            with `object_map`, the rates are also split into background and foreground.
+        limit: score the first `limit` samples only.
+        methods: optional {row name: function(sample) -> (height, width, 4)}
+            of further estimates (e.g. a classical baseline).
+        verbose: show a progress bar.
+
+    Returns:
+        {row name: SceneFlowEvaluator.results()} for `evaluation.format_table`,
+        "PWOC-3D" first, "zero motion" last.
+    """
+    if "scene_flow" not in source.sample_keys:
+        raise ValueError(f"the samples carry no ground truth (keys {tuple(source.sample_keys)}); choose a split with it")
+    estimators = {}
+    if model is not None:
+        estimators[MODEL_ROW] = lambda sample: predict_sample(model, sample)
+    estimators.update(methods or {})
+    estimators[ZERO_ROW] = lambda sample: np.zeros_like(sample["scene_flow"])
+    evaluators = {name: SceneFlowEvaluator() for name in estimators}
+    count = len(source) if limit is None else min(limit, len(source))
+    progress = keras.utils.Progbar(count, unit_name="frame", verbose=1 if verbose else 0)
+    for index in range(count):
+        sample = source[index]
+        foreground = sample.get("object_map")
+        for name, estimate in estimators.items():
+            evaluators[name].update(sample["scene_flow"], sample["valid"], estimate(sample), foreground)
+        progress.update(index + 1)
+    return {name: evaluator.results() for name, evaluator in evaluators.items()}

@@ -1,0 +1,77 @@
+"""The dataset sequences of a training preset or an evaluation run."""
+
+import os
+
+from pwoc3d_keras.errors import PWOC3DError
+
+# The held-out synthetic scenes: one seed that no training run uses, so that
+# every run (and `pwoc3d evaluate --dataset synthetic`) scores the same samples.
+SYNTHETIC_VALIDATION_SEED = 1_000_000
+EVALUATION_DATASETS = ("kitti", "flyingthings3d", "spring", "synthetic")
+
+
+def dataset_split(dataset, split, data_root=None, ground_truth="occ", synthetic_shape=(16, 128, 256), seed=0):
+    """The sequence of one split of `dataset`.
+
+    Args:
+        dataset: one of `EVALUATION_DATASETS`.
+        split: the dataset's split name; for "synthetic", "val" is the fixed
+            held-out set (seed `SYNTHETIC_VALIDATION_SEED`) and "train" the
+            scenes of `seed`.
+        data_root: the dataset's folder (as its reader expects); unused for "synthetic".
+        ground_truth: KITTI only, "occ" or "noc".
+        synthetic_shape: synthetic only, (number of samples, height, width).
+        seed: synthetic training scenes' seed.
+
+    Raises:
+        PWOC3DError: an unknown dataset or split, a missing `data_root`, or a
+            training seed equal to the held-out one.
+        FileNotFoundError: `data_root` or a folder the split needs is missing.
+    """
+    if dataset == "synthetic":
+        from pwoc3d_keras.data.synthetic import SyntheticScenes
+
+        if split not in ("train", "val"):
+            raise PWOC3DError(f"unknown synthetic split {split!r}; expected 'train' or 'val'")
+        if split == "train" and seed == SYNTHETIC_VALIDATION_SEED:
+            raise PWOC3DError(f"seed {seed} is the held-out synthetic scenes' seed; choose another")
+        num_samples, height, width = synthetic_shape
+        split_seed = SYNTHETIC_VALIDATION_SEED if split == "val" else seed
+        return SyntheticScenes(num_samples, height, width, seed=split_seed)
+    if dataset not in EVALUATION_DATASETS:
+        raise PWOC3DError(f"unknown dataset {dataset!r}; choose one of {EVALUATION_DATASETS}")
+    if data_root is None:
+        raise PWOC3DError(f"dataset {dataset!r} needs its folder: pass data_root (--data-root)")
+    if not os.path.isdir(data_root):
+        raise FileNotFoundError(f"{dataset} data root not found: {data_root}")
+    try:
+        if dataset == "kitti":
+            from pwoc3d_keras.data.kitti import KittiSceneFlow
+
+            return KittiSceneFlow(data_root, split, ground_truth)
+        if dataset == "flyingthings3d":
+            from pwoc3d_keras.data.flyingthings3d import FlyingThings3D
+
+            return FlyingThings3D(data_root, split)
+        from pwoc3d_keras.data.spring import Spring
+
+        return Spring(data_root, split)
+    except FileNotFoundError:
+        raise
+    except ValueError as error:
+        # The readers reject unknown splits with a plain ValueError.
+        raise PWOC3DError(f"{dataset} at {data_root}: {error}") from error
+
+
+def preset_sources(preset, data_root=None, seed=0):
+    """(training sequence, validation sequence) of a `TrainingPreset`."""
+    if preset.dataset == "synthetic":
+        num_train, num_val = preset.synthetic_size
+        height, width = preset.frame_size
+        train = dataset_split("synthetic", "train", synthetic_shape=(num_train, height, width), seed=seed)
+        val = dataset_split("synthetic", "val", synthetic_shape=(num_val, height, width))
+        return train, val
+    return (
+        dataset_split(preset.dataset, preset.train_split, data_root),
+        dataset_split(preset.dataset, preset.val_split, data_root),
+    )

@@ -1,0 +1,223 @@
+"""The fit driver: a preset, a folder and optional weights in; a trained PWOC-3D out.
+
+`train` builds the datasets of a `TrainingPreset` with `make_dataset`, compiles
+Adam with the preset's learning-rate schedule, its loss and the KITTI metrics on
+"scene_flow", and runs `model.fit` with the callbacks of `callbacks.py`; the
+output folder then holds the backup (a rerun resumes at the next unfinished
+epoch), the best weights, a CSV log and TensorBoard logs.
+
+Staged start (`staged=True`), the authors' advice for training from scratch:
+the occlusion estimator is unstable on the weak features of an untrained
+network, so the first half of the epochs trains the "fpn" variant (no
+occlusion) in `output_dir/stage_fpn`, then a "full" model receives every
+weight the two share (`staging.copy_shared_weights`, checked) and the
+remaining epochs train it with occlusion in `output_dir`, the learning-rate
+schedule continuing where the first stage left it.
+"""
+
+import dataclasses
+import os
+
+import keras
+import tensorflow as tf
+
+from pwoc3d_keras.constants import SCENE_FLOW_KEY
+from pwoc3d_keras.errors import PWOC3DError
+from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, load_pwoc3d
+from pwoc3d_keras.training.callbacks import TimeBudget, training_callbacks
+from pwoc3d_keras.training.losses import FineTuningLoss, multiscale_loss
+from pwoc3d_keras.training.metrics import scene_flow_metrics
+from pwoc3d_keras.training.pipeline import make_dataset
+from pwoc3d_keras.training.presets import TrainingPreset, get_preset
+from pwoc3d_keras.training.sources import preset_sources
+from pwoc3d_keras.training.staging import copy_shared_weights
+
+STAGE_ONE_FOLDER = "stage_fpn"
+# A loaded network's mean pixel is its training set's; a recipe subtracts its own.
+_PRESET_OWNED_LAYERS = ("preprocessing",)
+
+
+def build_model(variant, mean_pixel, weights=None):
+    """A PWOC-3D `variant` with `mean_pixel`, starting from `weights` if given.
+
+    `weights` is anything `load_pwoc3d` reads; its variant may differ from
+    `variant` (e.g. "fpn" weights into a "full" model): every layer the two
+    share is copied, the rest keeps its initialisation. The mean pixel stays
+    `mean_pixel`.
+    """
+    model = PWOC3D(PWOC3DConfig(variant=variant, mean_pixel=mean_pixel))
+    if weights is not None:
+        copy_shared_weights(load_pwoc3d(weights), model, skip=_PRESET_OWNED_LAYERS)
+    return model
+
+
+def compile_for_preset(model, preset, steps_per_epoch, initial_step=0, jit_compile="auto", run_eagerly=False):
+    """Compile `model` with the preset's optimizer, loss and metrics.
+
+    `initial_step` starts the learning-rate schedule there (the second stage of
+    a staged run). `jit_compile` as `keras.Model.compile`.
+    """
+    optimizer = keras.optimizers.Adam(preset.learning_rate_schedule(steps_per_epoch))
+    if preset.loss == "fine_tuning":
+        losses, loss_weights = {SCENE_FLOW_KEY: FineTuningLoss()}, None
+    else:
+        losses, loss_weights = multiscale_loss(preset.loss)
+    model.compile(
+        optimizer=optimizer,
+        loss=losses,
+        loss_weights=loss_weights,
+        metrics={SCENE_FLOW_KEY: scene_flow_metrics(preset.validation_regions)},
+        jit_compile=jit_compile,
+        run_eagerly=run_eagerly,
+    )
+    if initial_step:
+        optimizer.build(model.trainable_variables)
+        optimizer.iterations.assign(initial_step)
+
+
+def _with_static_size(dataset, size):
+    """`dataset` with its images' and targets' height and width declared as `size`.
+
+    The losses resize with `keras.ops.image.resize`, which needs static sizes.
+    """
+    def declare(inputs, targets):
+        fix = lambda t: tf.ensure_shape(t, (None, *size, t.shape[-1]))  # noqa: E731
+        return tf.nest.map_structure(fix, inputs), tf.nest.map_structure(fix, targets)
+
+    return dataset.map(declare)
+
+
+def build_datasets(preset, train_source, val_source, output_keys, seed=0):
+    """(training dataset, validation dataset, whether both have static sizes) of a preset.
+
+    Training batches are shuffled, cropped, augmented and repeated forever;
+    validation runs once over the split at batch 1. Synthetic validation
+    samples are cached: they are few and rendering them is the slow part.
+    """
+    train = make_dataset(
+        train_source,
+        batch_size=preset.batch_size,
+        crop_size=preset.crop_size,
+        augment=preset.augment,
+        vertical_flip=preset.vertical_flip,
+        temporal_flip=preset.temporal_flip,
+        shuffle=True,
+        repeat=True,
+        seed=seed,
+        output_keys=output_keys,
+    )
+    val = make_dataset(val_source, batch_size=1, output_keys=output_keys, cache=preset.dataset == "synthetic")
+    train_size = preset.crop_size or preset.frame_size
+    if train_size is not None:
+        train = _with_static_size(train, train_size)
+    if preset.frame_size is not None:
+        val = _with_static_size(val, preset.frame_size)
+    return train, val, train_size is not None and preset.frame_size is not None
+
+
+def _fit_stage(model, preset, train_source, val_source, output_dir, epochs, initial_epoch, steps_per_epoch,
+               seed, verbose, budget, callbacks, jit_compile, run_eagerly):
+    os.makedirs(output_dir, exist_ok=True)
+    train_data, val_data, static = build_datasets(preset, train_source, val_source, list(model.output), seed)
+    # Frames of different sizes (KITTI at batch 1) leave the TF graph without
+    # static sizes, which the losses need; eager steps see the real ones.
+    run_eagerly = run_eagerly or (not static and keras.backend.backend() == "tensorflow")
+    compile_for_preset(model, preset, steps_per_epoch, initial_epoch * steps_per_epoch, jit_compile, run_eagerly)
+    stage_callbacks = training_callbacks(output_dir) + ([budget] if budget is not None else []) + list(callbacks)
+    return model.fit(
+        train_data,
+        epochs=epochs,
+        initial_epoch=initial_epoch,
+        steps_per_epoch=steps_per_epoch,
+        validation_data=val_data,
+        callbacks=stage_callbacks,
+        verbose=verbose,
+    )
+
+
+def train(
+    preset="synthetic",
+    output_dir="runs/synthetic",
+    data_root=None,
+    variant="full",
+    weights=None,
+    epochs=None,
+    steps_per_epoch=None,
+    batch_size=None,
+    loss=None,
+    staged=False,
+    time_budget=None,
+    seed=0,
+    verbose="auto",
+    callbacks=(),
+    jit_compile="auto",
+    run_eagerly=False,
+):
+    """Train PWOC-3D with a preset's recipe; resume if `output_dir` holds a backup.
+
+    Args:
+        preset: a name of `presets.PRESETS` ("synthetic", "flyingthings3d", "kitti"),
+            or a `TrainingPreset`.
+        output_dir: the run's folder (layout in `callbacks.py`).
+        data_root: the dataset's folder (not needed for "synthetic").
+        variant: "full", "fpn" or "basic".
+        weights: initial weights, anything `load_pwoc3d` reads; required by
+            presets that fine-tune (`preset.pretrained`).
+        epochs, steps_per_epoch, batch_size, loss: override the preset's
+            (`loss`: "authors", "paper" or "fine_tuning").
+        staged: train "fpn" for the first half of the epochs, then "full"
+            (see the module docstring); needs `variant="full"`.
+        time_budget: seconds of wall-clock time after which training stops at
+            the end of a step (the epoch still validates and is backed up), or None.
+        seed: seed of the shuffle, crops, augmentation and synthetic scenes.
+        verbose: as `keras.Model.fit`.
+        callbacks: further Keras callbacks, run after the driver's own.
+        jit_compile, run_eagerly: as `keras.Model.compile` (eager steps skip
+            the minutes a CPU spends compiling the full model, for tiny runs).
+
+    Returns:
+        (model, history): the trained model (the "fpn" one if a staged run's
+        budget ran out in its first stage) and the `History` of its last fit.
+
+    Raises:
+        PWOC3DError: an unknown preset, variant or loss, a staged run of
+            another variant, or a fine-tuning preset without `weights`.
+        FileNotFoundError: `data_root` or `weights` is missing.
+    """
+    overrides = {"epochs": epochs, "steps_per_epoch": steps_per_epoch, "batch_size": batch_size, "loss": loss}
+    overrides = {key: value for key, value in overrides.items() if value is not None}
+    if isinstance(preset, TrainingPreset):
+        recipe = dataclasses.replace(preset, **overrides)
+    else:
+        recipe = get_preset(preset, **overrides)
+    if variant not in ("full", "fpn", "basic"):
+        raise PWOC3DError(f"unknown variant {variant!r}; choose 'full', 'fpn' or 'basic'")
+    if staged and variant != "full":
+        raise PWOC3DError(f"a staged start ends with the 'full' variant; got variant {variant!r}")
+    if staged and recipe.epochs < 2:
+        raise PWOC3DError(f"a staged start needs at least 2 epochs, got {recipe.epochs}")
+    if recipe.pretrained and weights is None:
+        raise PWOC3DError(
+            f"preset {recipe.name!r} fine-tunes the {recipe.pretrained!r} weights; pass them as weights (--weights)"
+        )
+    train_source, val_source = preset_sources(recipe, data_root, seed)
+    steps = recipe.steps_per_epoch or max(1, len(train_source) // recipe.batch_size)
+    budget = TimeBudget(time_budget) if time_budget is not None else None
+    stage = dict(train_source=train_source, val_source=val_source, steps_per_epoch=steps, seed=seed,
+                 verbose=verbose, budget=budget, callbacks=callbacks, jit_compile=jit_compile,
+                 run_eagerly=run_eagerly)
+
+    first_epoch = 0
+    model = build_model("fpn" if staged else variant, recipe.mean_pixel, weights)
+    if staged:
+        first_epoch = recipe.epochs // 2
+        history = _fit_stage(model, recipe, output_dir=os.path.join(output_dir, STAGE_ONE_FOLDER),
+                             epochs=first_epoch, initial_epoch=0, **stage)
+        if budget is not None and budget.stopped:
+            return model, history
+        full = build_model("full", recipe.mean_pixel)
+        copy_shared_weights(model, full)
+        model = full
+    history = _fit_stage(model, recipe, output_dir=output_dir, epochs=recipe.epochs, initial_epoch=first_epoch,
+                         **stage)
+    return model, history

@@ -1,0 +1,138 @@
+"""The fit driver: training lowers the loss, runs resume, weights move between variants."""
+
+import csv
+
+import keras
+import numpy as np
+import pytest
+
+from pwoc3d_keras.constants import MEAN_PIXELS
+from pwoc3d_keras.errors import CheckpointError, PWOC3DError
+from pwoc3d_keras.models import PWOC3D, PWOC3DConfig
+from pwoc3d_keras.training import callbacks as run_callbacks
+from pwoc3d_keras.training.pipeline import make_dataset
+from pwoc3d_keras.training.presets import get_preset
+from pwoc3d_keras.training.sources import dataset_split
+from pwoc3d_keras.training.staging import copy_shared_weights
+from pwoc3d_keras.training.trainer import build_model, compile_for_preset, train
+
+pytestmark = pytest.mark.multibackend
+
+TINY = get_preset("synthetic", frame_size=(64, 64), synthetic_size=(4, 1), batch_size=1, steps_per_epoch=1)
+
+
+def _layer_weights(model):
+    """{layer name: its weight arrays}; weight paths repeat across the sub-networks, layer names do not."""
+    return {layer.name: layer.get_weights() for layer in model.layers if layer.weights}
+
+
+def _assert_layers_equal(actual, expected, skip=()):
+    for name, values in expected.items():
+        if name not in skip:
+            assert len(actual[name]) == len(values), name
+            for a, b in zip(actual[name], values):
+                np.testing.assert_array_equal(a, b, err_msg=name)
+
+
+def test_fit_steps_lower_the_loss():
+    """Ten compiled steps on one fixed batch at a high rate overfit it."""
+    preset = get_preset("synthetic", learning_rates=(1e-3,), boundary_epochs=())
+    model = PWOC3D(PWOC3DConfig(variant="full"))
+    source = dataset_split("synthetic", "train", synthetic_shape=(1, 64, 64))
+    inputs, targets = next(iter(make_dataset(source, output_keys=list(model.output))))
+    compile_for_preset(model, preset, steps_per_epoch=1)
+    inputs = {k: v.numpy() for k, v in inputs.items()}
+    targets = {k: v.numpy() for k, v in targets.items()}
+    history = model.fit(inputs, targets, epochs=10, verbose=0)
+    losses = history.history["loss"]
+    assert np.all(np.isfinite(losses))
+    assert losses[-1] < 0.8 * losses[0], losses
+
+
+class _FailAfterEpoch(keras.callbacks.Callback):
+    def __init__(self, epoch):
+        super().__init__()
+        self.epoch = epoch
+
+    def on_epoch_end(self, epoch, logs=None):
+        if epoch == self.epoch:
+            raise RuntimeError("simulated crash")
+
+
+class _EpochRecorder(keras.callbacks.Callback):
+    def __init__(self):
+        super().__init__()
+        self.epochs = []
+
+    def on_epoch_begin(self, epoch, logs=None):
+        self.epochs.append(epoch)
+
+
+def _log_epochs(output_dir):
+    with open(output_dir / run_callbacks.TRAINING_LOG) as f:
+        return [int(row["epoch"]) for row in csv.DictReader(f)]
+
+
+def test_interrupted_run_resumes_at_the_next_epoch(tmp_path):
+    common = dict(preset=TINY, output_dir=str(tmp_path), variant="basic", verbose=0, run_eagerly=True)
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        train(epochs=3, callbacks=[_FailAfterEpoch(1)], **common)
+    assert _log_epochs(tmp_path) == [0, 1]
+    first = _layer_weights(build_model("basic", TINY.mean_pixel, tmp_path / run_callbacks.BEST_WEIGHTS))
+
+    recorder = _EpochRecorder()
+    model, history = train(epochs=3, callbacks=[recorder], **common)
+    assert recorder.epochs == [2]
+    assert _log_epochs(tmp_path) == [0, 1, 2]
+    assert run_callbacks.BEST_MONITOR in history.history
+    assert (tmp_path / run_callbacks.BEST_WEIGHTS).is_file()
+    # The resumed run trained on from where the first stopped.
+    resumed = _layer_weights(model)
+    assert any(not np.array_equal(a, b) for name in first for a, b in zip(first[name], resumed[name]))
+
+
+def test_copy_shared_weights_moves_every_shared_layer_exactly():
+    fpn, full = PWOC3D(PWOC3DConfig(variant="fpn")), PWOC3D(PWOC3DConfig(variant="full"))
+    before = _layer_weights(full)
+    copied = copy_shared_weights(fpn, full)
+    source, target = _layer_weights(fpn), _layer_weights(full)
+    assert copied == list(source)
+    assert sum(len(v) for v in source.values()) == len(fpn.weights) == 133
+    _assert_layers_equal(target, source)
+    occlusion = {name: before[name] for name in set(target) - set(source)}
+    assert sorted(occlusion) == [f"occlusion_estimator_{level}" for level in (2, 3, 4, 5, 6)]
+    _assert_layers_equal(target, occlusion)
+
+
+def test_copy_refuses_layers_of_another_shape():
+    narrow = PWOC3D(PWOC3DConfig(variant="fpn", search_range=2))
+    with pytest.raises(CheckpointError, match="scene_flow_estimator_6"):
+        copy_shared_weights(narrow, PWOC3D(PWOC3DConfig(variant="fpn")))
+
+
+def test_weights_of_another_variant_seed_a_model_and_keep_its_mean_pixel(tmp_path):
+    fpn = PWOC3D(PWOC3DConfig(variant="fpn", mean_pixel=MEAN_PIXELS["flyingthings3d"]))
+    path = tmp_path / "fpn.weights.h5"
+    run_callbacks.save_network_weights(fpn, path)
+    full = _layer_weights(build_model("full", MEAN_PIXELS["kitti"], path))
+    np.testing.assert_allclose(full["preprocessing"][0], MEAN_PIXELS["kitti"], rtol=1e-6)
+    _assert_layers_equal(full, _layer_weights(fpn), skip=("preprocessing",))
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(preset="kitti", data_root="/nonexistent"), "fine-tunes the 'flyingthings3d' weights"),
+        (dict(preset="synthetic", variant="fpn", staged=True), "staged start ends with the 'full' variant"),
+        (dict(preset="synthetic", variant="large"), "unknown variant 'large'"),
+        (dict(preset="cityscapes"), "unknown training preset 'cityscapes'"),
+    ],
+)
+def test_bad_requests_are_named(tmp_path, kwargs, message):
+    with pytest.raises(PWOC3DError, match=message):
+        train(output_dir=str(tmp_path), **kwargs)
+
+
+def test_missing_data_root_is_named(tmp_path):
+    with pytest.raises(FileNotFoundError, match="nonexistent"):
+        train(preset="flyingthings3d", data_root=str(tmp_path / "nonexistent"), output_dir=str(tmp_path / "run"))
