@@ -1,0 +1,27 @@
+"""Export PWOC-3D for serving: a TensorFlow SavedModel, an ONNX file or a `.keras` file.
+
+Design. The SavedModel and the ONNX file are both TensorFlow graphs traced
+from one `tf.function` (see `serving`), whatever backend the caller runs:
+
+- TensorFlow backend: traced in-process (`keras.export.ExportArchive`;
+  ONNX through `tf2onnx.convert.from_function`).
+- JAX or PyTorch backend: the model is saved as a backend-agnostic `.keras`
+  file and a child process, `KERAS_BACKEND=tensorflow python -m
+  pwoc3d_keras.export`, loads it and writes the export. JAX could export
+  through jax2tf, but only with symbolic (polymorphic) batch, height and width,
+  which our size arithmetic (`network_size` keeps static sizes as Python
+  ints) and the warp's gathers would have to be proven against; PyTorch has
+  no SavedModel path at all, and `torch.onnx` traces fixed shapes. One path
+  gives one graph, identical across backends and tested once; the cost is a
+  TensorFlow start-up and a model load in the child.
+- `.keras` is backend-agnostic and written in-process (`model.save`).
+
+Every export is float32 (warping and the cost volume are unreliable in
+float16), written to a temporary file or folder beside the output and renamed
+into place only when complete.
+"""
+
+from pwoc3d_keras.export.exporter import export_pwoc3d
+from pwoc3d_keras.export.writers import FORMATS
+
+__all__ = ["FORMATS", "export_pwoc3d"]

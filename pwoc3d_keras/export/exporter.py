@@ -1,0 +1,55 @@
+"""`export_pwoc3d`: check, load, write in a temporary place, rename."""
+
+import os
+
+import keras
+
+from pwoc3d_keras.errors import PWOC3DError
+from pwoc3d_keras.export.onnx import DEFAULT_OPSET
+from pwoc3d_keras.export.paths import atomic_directory, check_output
+from pwoc3d_keras.export.tensorflow_process import export_in_tensorflow
+from pwoc3d_keras.export.writers import FORMATS, GRAPH_FORMATS, write_export
+from pwoc3d_keras.io.atomic import atomic_path
+from pwoc3d_keras.models import load_pwoc3d
+
+
+def _check_request(output, format):
+    if format not in FORMATS:
+        raise PWOC3DError(f"format must be one of {FORMATS}, got {format!r}")
+    if format == "keras" and not output.endswith(".keras"):
+        raise PWOC3DError(f"a Keras model file must end in .keras, got {output}")
+
+
+def export_pwoc3d(source, output, format="saved_model", overwrite=False,
+                  opset=None, verbose=True):
+    """Export PWOC-3D as a SavedModel folder, an ONNX file or a `.keras` file.
+
+    Args:
+        source: a `PWOC3D` model, or a path `load_pwoc3d` reads (`.keras`,
+            `.weights.h5`, an authors' checkpoint).
+        output: the folder (SavedModel) or file to write.
+        format: "saved_model", "onnx" or "keras".
+        overwrite: replace an existing `output`; it is replaced only once
+            the new export is complete.
+        opset: ONNX opset version; None for `onnx.DEFAULT_OPSET`.
+        verbose: show a progress bar.
+
+    The SavedModel and ONNX graphs are traced with the TensorFlow backend;
+    under JAX or PyTorch that happens in a child TensorFlow process (see the
+    package docstring). Raises FileExistsError for an existing `output`
+    without `overwrite`, FileNotFoundError for missing weights, PWOC3DError
+    for a bad request; nothing is written in those cases.
+    """
+    output = os.fspath(output)
+    _check_request(output, format)
+    check_output(output, overwrite, folder=format == "saved_model")
+    progress = keras.utils.Progbar(2, verbose=int(verbose), unit_name="step")
+    model = source if isinstance(source, keras.Model) else load_pwoc3d(source)
+    progress.update(1)
+    in_child = format in GRAPH_FORMATS and keras.backend.backend() != "tensorflow"
+    write = export_in_tensorflow if in_child else write_export
+    atomic = atomic_directory if format == "saved_model" else atomic_path
+    with atomic(output) as tmp:
+        write(model, tmp, format, DEFAULT_OPSET if opset is None else opset)
+    progress.update(2)
+    return output

@@ -1,0 +1,39 @@
+"""Write PWOC-3D as an ONNX model through tf2onnx."""
+
+from pwoc3d_keras.constants import IMAGE_KEYS
+from pwoc3d_keras.export.serving import (
+    float32_model,
+    input_specs,
+    require_tensorflow,
+    serving_outputs,
+)
+
+# Opset 17 is read by every onnxruntime since 1.11 and by TensorRT 8.5+.
+DEFAULT_OPSET = 17
+
+
+def write_onnx(model, path, opset=DEFAULT_OPSET):
+    """Write `model` (a PWOC3D) as an ONNX file at `path`.
+
+    The graph is converted from the same TensorFlow function as the
+    SavedModel (`tf2onnx.convert.from_function`; tf2onnx's `from_keras` does
+    not understand Keras 3 models). Inputs are named after the images, with
+    dynamic batch, height and width; outputs "scene_flow" (and "occlusion"),
+    see `pwoc3d_keras.export.serving`. Everything is float32. Needs the
+    TensorFlow backend.
+    """
+    import tensorflow as tf
+    import tf2onnx
+
+    require_tensorflow("ONNX export")
+    model = float32_model(model)
+    specs = input_specs()
+    # tf2onnx names the ONNX inputs after positional placeholders, so the
+    # images are passed one by one in IMAGE_KEYS order rather than as a dict.
+    signature = [specs[key] for key in IMAGE_KEYS]
+
+    @tf.function(input_signature=signature)
+    def serve(*images):
+        return serving_outputs(model, dict(zip(IMAGE_KEYS, images)))
+
+    tf2onnx.convert.from_function(serve, input_signature=signature, opset=opset, output_path=path)

@@ -1,0 +1,64 @@
+"""What a served PWOC-3D takes and returns, shared by the SavedModel and ONNX writers.
+
+Both formats are traced from the same TensorFlow function so that their
+inputs and outputs have the same names and meaning:
+
+- inputs "left_t0", "right_t0", "left_t1", "right_t1", each float32
+  (batch, height, width, 3) RGB in [0, 1], every axis but the channels
+  dynamic (height and width >= 64, the four images of one size);
+- outputs "scene_flow" (batch, height, width, 4) u, v, d0, d1 in pixels and,
+  for the full variant, "occlusion" (batch, h64 / 4, w64 / 4, 3), the soft
+  visibility masks (1 = visible) of right t, left t+1 and right t+1. The
+  multi-scale estimates are training outputs and are left out.
+"""
+
+import keras
+
+from pwoc3d_keras.constants import IMAGE_KEYS, OCCLUSION_KEY, SCENE_FLOW_KEY
+from pwoc3d_keras.errors import PWOC3DError
+from pwoc3d_keras.models import PWOC3D
+
+
+def require_tensorflow(what):
+    """Raise unless Keras runs on TensorFlow: the writers trace `tf.function`s."""
+    if keras.backend.backend() != "tensorflow":
+        raise PWOC3DError(
+            f"{what} needs the TensorFlow backend, this process runs "
+            f"{keras.backend.backend()!r}; use pwoc3d_keras.export.export_pwoc3d, "
+            "which runs it in a TensorFlow process"
+        )
+
+
+def input_specs():
+    """One `tf.TensorSpec` per image, named after it, dynamic batch and size."""
+    import tensorflow as tf
+
+    return {key: tf.TensorSpec((None, None, None, 3), tf.float32, name=key) for key in IMAGE_KEYS}
+
+
+def float32_model(model):
+    """`model`, or a float32 copy of it when it computes in another precision.
+
+    Mixed-precision users train with float16 compute; warping and the cost
+    volume lose the sub-pixel positions and small correlations in float16, so
+    the served graph is always float32 (the weights are float32 either way).
+    """
+    if not isinstance(model, PWOC3D):
+        raise PWOC3DError(f"can only export a PWOC3D model, got {type(model).__name__}")
+    if model.dtype_policy.compute_dtype == "float32":
+        return model
+    policy = keras.config.dtype_policy()
+    keras.config.set_dtype_policy("float32")
+    try:
+        copy = PWOC3D(model.pwoc3d_config, name=model.name)
+    finally:
+        keras.config.set_dtype_policy(policy)
+    copy.set_weights(model.get_weights())
+    return copy
+
+
+def serving_outputs(model, images):
+    """The outputs a server returns for `images` (a dict keyed by IMAGE_KEYS)."""
+    outputs = model(images, training=False)
+    keys = (SCENE_FLOW_KEY, OCCLUSION_KEY) if model.pwoc3d_config.occlusion else (SCENE_FLOW_KEY,)
+    return {key: outputs[key] for key in keys}
