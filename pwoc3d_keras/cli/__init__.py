@@ -11,7 +11,7 @@ import importlib
 import os
 import sys
 
-SUBCOMMANDS = ("convert", "predict", "visualize", "export")
+SUBCOMMANDS = ("convert", "train", "evaluate", "predict", "visualize", "export")
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
 

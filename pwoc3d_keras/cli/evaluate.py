@@ -1,0 +1,49 @@
+"""`pwoc3d evaluate`: EPE and KITTI outlier rates of weights on a dataset split."""
+
+from pwoc3d_keras.cli import EXIT_OK
+
+DATASETS = ("kitti", "flyingthings3d", "spring", "synthetic")
+# The held-out synthetic set of `pwoc3d train`: its size and image size.
+SYNTHETIC_SAMPLES = 16
+
+
+def add_parser(subparsers):
+    parser = subparsers.add_parser(
+        "evaluate",
+        help="score weights on a dataset split next to the zero-motion estimate",
+        description=(
+            "Run PWOC-3D over every frame of a split (batch 1, frames at their own size) and "
+            "print the end-point errors (EPE D1, D2, Fl, SF, pixels) and KITTI outlier rates "
+            "(> 3 px and > 5 %) pooled over all valid pixels, with background/foreground rates "
+            "where the dataset has object maps (KITTI, synthetic), next to the zero-motion "
+            "estimate. '--dataset synthetic' scores the held-out scenes of 'pwoc3d train'."
+        ),
+    )
+    parser.add_argument("weights", help="weights: .keras, .weights.h5 or an authors' checkpoint")
+    parser.add_argument("--dataset", required=True, choices=DATASETS, help="dataset to score on")
+    parser.add_argument("--data-root", help="the dataset's folder (not needed for synthetic)")
+    parser.add_argument("--split", default="val", help="split (default %(default)s: the authors' validation split)")
+    parser.add_argument("--ground-truth", default="occ", choices=("occ", "noc"),
+                        help="KITTI only: all pixels (occ) or non-occluded ones (noc) (default %(default)s)")
+    parser.add_argument("--limit", type=int, help="score the first N frames only")
+    parser.set_defaults(run=run)
+
+
+def run(args):
+    from pwoc3d_keras.errors import PWOC3DError
+    from pwoc3d_keras.models import load_pwoc3d
+    from pwoc3d_keras.training.evaluation import format_table
+    from pwoc3d_keras.training.presets import PRESETS
+    from pwoc3d_keras.training.scoring import score
+    from pwoc3d_keras.training.sources import dataset_split
+
+    if args.limit is not None and args.limit < 1:
+        raise PWOC3DError(f"--limit must be >= 1, got {args.limit}")
+    height, width = PRESETS["synthetic"].frame_size
+    source = dataset_split(args.dataset, args.split, args.data_root, args.ground_truth,
+                           synthetic_shape=(SYNTHETIC_SAMPLES, height, width))
+    model = load_pwoc3d(args.weights)
+    frames = len(source) if args.limit is None else min(args.limit, len(source))
+    print(f"scoring {args.weights} on {args.dataset} {args.split} ({frames} frames)")
+    print(format_table(score(model, source, limit=args.limit)))
+    return EXIT_OK

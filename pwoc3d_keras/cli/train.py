@@ -1,0 +1,102 @@
+"""`pwoc3d train`: train PWOC-3D with a preset's recipe, then score and picture the result."""
+
+import os
+
+from pwoc3d_keras.cli import EXIT_OK
+
+DEFAULT_PRESET = "synthetic"
+PICTURE_FOLDER = "pictures"
+
+
+def add_parser(subparsers):
+    from pwoc3d_keras.training.presets import PRESETS
+
+    synthetic = PRESETS["synthetic"]
+    parser = subparsers.add_parser(
+        "train",
+        help="train PWOC-3D (default: a few minutes on built-in synthetic scenes)",
+        description=(
+            "Train PWOC-3D with the recipe of a preset: 'synthetic' (the default; scenes "
+            "rendered on the fly, no download, a "
+            f"{synthetic.time_budget_minutes:g}-minute budget), 'flyingthings3d' (the "
+            "authors' pretraining) or 'kitti' (the authors' fine-tuning, from "
+            "FlyingThings3D weights). Writes to the output folder: backup/ (rerunning the "
+            "same command resumes at the next unfinished epoch), best.weights.h5 (lowest "
+            "validation SF outlier rate), training_log.csv, logs/ (TensorBoard), and at the "
+            "end the table of EPE and outlier rates on the validation split next to the "
+            "zero-motion estimate (results.txt) and pictures of one validation sample."
+        ),
+    )
+    parser.add_argument("--preset", default=DEFAULT_PRESET, help=f"recipe: {', '.join(PRESETS)} (default %(default)s)")
+    parser.add_argument("--data-root", help="the dataset's folder (not needed for synthetic)")
+    parser.add_argument("--output", help="output folder (default runs/PRESET)")
+    parser.add_argument("--epochs", type=int, help="epochs (default: the preset's)")
+    parser.add_argument("--steps-per-epoch", type=int, help="steps per epoch (default: the preset's, or one pass)")
+    parser.add_argument("--batch-size", type=int, help="batch size (default: the preset's)")
+    parser.add_argument("--weights", help="initial weights: .keras, .weights.h5 or an authors' checkpoint")
+    parser.add_argument("--variant", default="full", choices=("full", "fpn", "basic"),
+                        help="network variant (default %(default)s)")
+    parser.add_argument("--loss", choices=("authors", "paper", "fine_tuning"),
+                        help="loss: the authors' or the paper's multi-scale weights, or the fine-tuning loss "
+                             "(default: the preset's)")
+    parser.add_argument("--staged", action="store_true",
+                        help="train without occlusion for the first half of the epochs, then with it")
+    parser.add_argument("--time-budget", type=float, metavar="MINUTES",
+                        help="stop after this many minutes (default: the preset's; 0 for none)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of data order, augmentation, scenes (default 0)")
+    parser.set_defaults(run=run)
+
+
+def _budget_seconds(args, preset):
+    minutes = preset.time_budget_minutes if args.time_budget is None else args.time_budget
+    if minutes is not None and minutes < 0:
+        from pwoc3d_keras.errors import PWOC3DError
+
+        raise PWOC3DError(f"--time-budget must be >= 0 minutes, got {minutes}")
+    return minutes * 60.0 if minutes else None
+
+
+def _save_pictures(model, sample, folder):
+    from pwoc3d_keras.constants import IMAGE_KEYS, OCCLUSION_KEY, SCENE_FLOW_KEY
+    from pwoc3d_keras.visualization import save_visualization
+
+    inputs = {key: sample[key][None] for key in IMAGE_KEYS}
+    outputs = model.predict_on_batch(inputs)
+    occlusion = outputs[OCCLUSION_KEY][0] if OCCLUSION_KEY in outputs else None
+    return save_visualization(folder, "val_000", sample, outputs[SCENE_FLOW_KEY][0], occlusion=occlusion,
+                              ground_truth=sample["scene_flow"], valid=sample["valid"])
+
+
+def run(args):
+    from pwoc3d_keras.io.atomic import atomic_open
+    from pwoc3d_keras.training.callbacks import BEST_WEIGHTS, TRAINING_LOG, tensorboard_available
+    from pwoc3d_keras.training.evaluation import format_table
+    from pwoc3d_keras.training.presets import get_preset
+    from pwoc3d_keras.training.scoring import score
+    from pwoc3d_keras.training.sources import preset_sources
+    from pwoc3d_keras.training.trainer import train
+
+    preset = get_preset(args.preset)
+    output = args.output or os.path.join("runs", preset.name)
+    model, _ = train(
+        preset=preset.name, output_dir=output, data_root=args.data_root, variant=args.variant,
+        weights=args.weights, epochs=args.epochs, steps_per_epoch=args.steps_per_epoch,
+        batch_size=args.batch_size, loss=args.loss, staged=args.staged,
+        time_budget=_budget_seconds(args, preset), seed=args.seed,
+    )
+    _, val_source = preset_sources(preset, args.data_root, args.seed)
+    print(f"\nscoring the trained model on the {preset.name} validation split ({len(val_source)} frames)")
+    table = format_table(score(model, val_source))
+    print(table)
+    results = os.path.join(output, "results.txt")
+    with atomic_open(results, "w") as f:
+        f.write(table + "\n")
+    pictures = _save_pictures(model, val_source[0], os.path.join(output, PICTURE_FOLDER))
+    print(f"\nresults table:  {results}")
+    print(f"best weights:   {os.path.join(output, BEST_WEIGHTS)}")
+    print(f"training log:   {os.path.join(output, TRAINING_LOG)}")
+    if tensorboard_available():
+        print(f"TensorBoard:    tensorboard --logdir {os.path.join(output, 'logs')}")
+    print(f"pictures:       {pictures[-1]} and {len(pictures) - 1} more in {os.path.dirname(pictures[-1])}")
+    print(f"resume/extend:  rerun with --output {output}")
+    return EXIT_OK
