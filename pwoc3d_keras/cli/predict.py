@@ -5,6 +5,7 @@ import os
 import sys
 
 from pwoc3d_keras.cli import EXIT_FAILURE, EXIT_OK
+from pwoc3d_keras.constants import OCCLUSION_KEY
 
 _EPILOG = """\
 inputs:
@@ -143,6 +144,4 @@ def _calibration(args):
 
 
 def _has_occlusion(model):
-    from pwoc3d_keras.constants import OCCLUSION_KEY
-
     return isinstance(model.output, dict) and OCCLUSION_KEY in model.output
