@@ -49,7 +49,8 @@ REFERENCES = {1: _reference_1d, 2: _reference_2d}
 
 def _cost_volume(features, warped, search_range, dimension):
     layer = CostVolume(search_range=search_range, dimension=dimension)
-    return ops.convert_to_numpy(layer([ops.convert_to_tensor(features), ops.convert_to_tensor(warped)]))
+    inputs = [ops.convert_to_tensor(features), ops.convert_to_tensor(warped)]
+    return ops.convert_to_numpy(layer(inputs))
 
 
 @pytest.mark.parametrize("search_range", [4, 2])
@@ -59,7 +60,8 @@ def test_matches_numpy_loop(dimension, search_range):
     # Fewer rows than the 2D search reaches, so some offsets see no pixel at all.
     features, warped = rng.normal(size=(2, 2, 5, 11, 3)).astype(np.float32)
     expected = REFERENCES[dimension](features, warped, search_range)
-    np.testing.assert_allclose(_cost_volume(features, warped, search_range, dimension), expected, atol=1e-6)
+    volume = _cost_volume(features, warped, search_range, dimension)
+    np.testing.assert_allclose(volume, expected, atol=1e-6)
 
 
 def _unit_features(rng, shape):

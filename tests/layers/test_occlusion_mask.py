@@ -18,7 +18,8 @@ def _inputs(seed):
 
 
 def _masked(warped, mask):
-    return ops.convert_to_numpy(OcclusionMask()([ops.convert_to_tensor(warped), ops.convert_to_tensor(mask)]))
+    inputs = [ops.convert_to_tensor(warped), ops.convert_to_tensor(mask)]
+    return ops.convert_to_numpy(OcclusionMask()(inputs))
 
 
 def test_scales_every_channel_by_the_pixel_mask():

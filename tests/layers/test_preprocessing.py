@@ -12,21 +12,26 @@ import tensorflow as tf
 from keras import ops
 
 from pwoc3d_keras.constants import IMAGE_KEYS, MEAN_PIXELS
-from pwoc3d_keras.layers.preprocessing import Postprocessing, Preprocessing, network_size, resize_bilinear
+from pwoc3d_keras.layers.preprocessing import (
+    Postprocessing,
+    Preprocessing,
+    network_size,
+    resize_bilinear,
+)
 
 pytestmark = pytest.mark.multibackend
 
 KITTI_SIZE, KITTI_NETWORK_SIZE = (375, 1242), (384, 1216)
 # (input size, output size): KITTI's rounding to multiples of 64, integer
-# down- and upsampling, non-integer ratios both ways, the identity.
+# downsampling, non-integer ratios both ways. Few shapes, as JAX compiles each.
 RESIZES = [
     (KITTI_SIZE, KITTI_NETWORK_SIZE),
     ((48, 64), (12, 16)),
-    ((5, 7), (10, 21)),
+    ((5, 7), (12, 17)),
     ((13, 17), (6, 9)),
-    ((20, 30), (27, 41)),
-    ((9, 11), (9, 11)),
 ]
+# An input size that is no multiple of 64, its network size and level-2 size.
+IMAGE_SIZE, NETWORK_SIZE, LEVEL_2_SIZE = (70, 100), (64, 128), (16, 32)
 
 
 def _tf_resize(images, size):
@@ -44,16 +49,18 @@ def test_resize_bilinear_matches_tf_image_resize(in_size, out_size):
     np.testing.assert_allclose(resized, _tf_resize(images, out_size), atol=1e-5)
 
 
-@pytest.mark.parametrize(("side", "expected"), [(96, 128), (160, 128), (375, 384), (1242, 1216), (64, 64)])
+@pytest.mark.parametrize(
+    ("side", "expected"), [(96, 128), (160, 128), (375, 384), (1242, 1216), (64, 64)]
+)
 def test_network_size_rounds_half_to_even(side, expected):
     assert network_size(side, side) == (expected, expected)
     height, width = network_size(ops.convert_to_tensor(side), ops.convert_to_tensor(side))
     assert int(ops.convert_to_numpy(height)) == int(ops.convert_to_numpy(width)) == expected
 
 
-def _images(seed, size=(70, 100)):
+def _images(seed):
     rng = np.random.default_rng(seed)
-    return [rng.random((2, *size, 3), dtype=np.float32) for _ in IMAGE_KEYS]
+    return [rng.random((2, *IMAGE_SIZE, 3), dtype=np.float32) for _ in IMAGE_KEYS]
 
 
 def test_preprocessing_resizes_to_multiples_of_64_and_subtracts_the_mean_pixel():
@@ -62,8 +69,7 @@ def test_preprocessing_resizes_to_multiples_of_64_and_subtracts_the_mean_pixel()
     outputs = Preprocessing(mean_pixel=mean)(_tensors(images))
     assert len(outputs) == len(IMAGE_KEYS)
     for image, output in zip(images, outputs):
-        # 70 rounds down to 64, 100 (1.5625 * 64) up to 128.
-        expected = _tf_resize(image, (64, 128)) - np.asarray(mean, dtype=np.float32)
+        expected = _tf_resize(image, NETWORK_SIZE) - np.asarray(mean, dtype=np.float32)
         np.testing.assert_allclose(ops.convert_to_numpy(output), expected, atol=1e-5)
 
 
@@ -92,7 +98,9 @@ def test_preprocessing_names_the_image_that_is_not_rgb():
         Preprocessing()(_tensors(images))
 
 
-@pytest.mark.parametrize(("shape", "side"), [((1, 63, 64, 3), "height 63"), ((1, 64, 40, 3), "width 40")])
+@pytest.mark.parametrize(
+    ("shape", "side"), [((1, 63, 64, 3), "height 63"), ((1, 64, 40, 3), "width 40")]
+)
 def test_preprocessing_names_the_image_below_64_px(shape, side):
     images = [np.zeros((1, 64, 64, 3), np.float32)] * 4
     images[2] = np.zeros(shape, np.float32)
@@ -105,23 +113,26 @@ def test_preprocessing_refuses_a_mean_pixel_without_three_values():
         Preprocessing(mean_pixel=(0.5, 0.5))
 
 
+def _postprocessing_inputs(estimate):
+    return [estimate, np.zeros((2, *IMAGE_SIZE, 3), np.float32)]
+
+
 def test_postprocessing_resizes_to_the_reference_and_multiplies_by_20():
-    rng = np.random.default_rng(1)
-    estimate = rng.normal(size=(2, 16, 24, 4)).astype(np.float32)
-    reference = np.zeros((2, 70, 100, 3), np.float32)
-    output = ops.convert_to_numpy(Postprocessing()(_tensors([estimate, reference])))
-    np.testing.assert_allclose(output, _tf_resize(estimate, (70, 100)) * 20.0, rtol=1e-5, atol=1e-5)
+    estimate = np.random.default_rng(1).normal(size=(2, *LEVEL_2_SIZE, 4)).astype(np.float32)
+    output = ops.convert_to_numpy(Postprocessing()(_tensors(_postprocessing_inputs(estimate))))
+    expected = _tf_resize(estimate, IMAGE_SIZE) * 20.0
+    np.testing.assert_allclose(output, expected, rtol=1e-5, atol=1e-5)
 
 
 @pytest.mark.parametrize("rescale", [False, True])
 def test_postprocessing_rescales_for_the_rounding_to_64_on_request(rescale):
-    # A KITTI frame: level 2 of the 384x1216 network size, back to 375x1242.
-    estimate = np.broadcast_to(np.float32([1.0, 2.0, 3.0, 4.0]), (1, 96, 304, 4))
-    reference = np.zeros((1, *KITTI_SIZE, 1), np.float32)
-    output = ops.convert_to_numpy(Postprocessing(rescale=rescale)(_tensors([estimate, reference])))
-    sx, sy = (1242 / 1216, 375 / 384) if rescale else (1.0, 1.0)
+    # A constant field resizes to itself, leaving only the factors to see.
+    estimate = np.broadcast_to(np.float32([1.0, 2.0, 3.0, 4.0]), (2, *LEVEL_2_SIZE, 4))
+    layer = Postprocessing(rescale=rescale)
+    output = ops.convert_to_numpy(layer(_tensors(_postprocessing_inputs(estimate))))
+    sx, sy = (100 / 128, 70 / 64) if rescale else (1.0, 1.0)
     expected = 20.0 * np.array([1.0 * sx, 2.0 * sy, 3.0 * sx, 4.0 * sx])
-    assert output.shape == (1, *KITTI_SIZE, 4)
+    assert output.shape == (2, *IMAGE_SIZE, 4)
     np.testing.assert_allclose(output, np.broadcast_to(expected, output.shape), rtol=1e-6)
 
 
@@ -154,6 +165,6 @@ def test_preprocessing_config_round_trip_and_keras_file(tmp_path):
 
 
 def test_postprocessing_config_round_trip_and_keras_file(tmp_path):
-    rng = np.random.default_rng(3)
-    arrays = [rng.normal(size=(2, 16, 24, 4)).astype(np.float32), np.zeros((2, 70, 100, 3), np.float32)]
-    _assert_round_trips(Postprocessing(rescale=True, name="postprocessing"), arrays, tmp_path)
+    estimate = np.random.default_rng(3).normal(size=(2, *LEVEL_2_SIZE, 4)).astype(np.float32)
+    layer = Postprocessing(rescale=True, name="postprocessing")
+    _assert_round_trips(layer, _postprocessing_inputs(estimate), tmp_path)

@@ -25,7 +25,7 @@ BATCH, HEIGHT, WIDTH, CHANNELS = 2, 7, 11, 6
 
 
 def _remap(image, x, y):
-    """`cv2.remap` of (batch, height, width, channels) `image` at positions x, y (batch, height, width)."""
+    """`cv2.remap` of `image` (batch, height, width, channels) at x, y (batch, height, width)."""
     out = np.empty_like(image)
     for b in range(image.shape[0]):
         for start in range(0, image.shape[-1], REMAP_CHANNELS):
@@ -59,7 +59,7 @@ def _far_outside(dx, dy):
 def test_matches_remap_at_positions_remap_represents_exactly():
     rng = np.random.default_rng(0)
     image = rng.random((BATCH, HEIGHT, WIDTH, CHANNELS), dtype=np.float32)
-    dx, dy = rng.integers(-2 * WIDTH, 2 * WIDTH, size=(2, BATCH, HEIGHT, WIDTH)) * REMAP_STEP * 2
+    dx, dy = rng.integers(-4 * 32, 4 * 32, size=(2, BATCH, HEIGHT, WIDTH)) * REMAP_STEP
     _far_outside(dx, dy)
     x, y = _grid(dx.shape)
     np.testing.assert_allclose(_warp(image, dx, dy), _remap(image, x + dx, y + dy), atol=1e-5)
@@ -76,7 +76,8 @@ def test_matches_remap_within_its_position_rounding():
     slope_x = np.abs(np.diff(image, axis=2)).max()
     slope_y = np.abs(np.diff(image, axis=1)).max()
     tolerance = REMAP_STEP / 2 * (slope_x + slope_y) + 1e-5
-    np.testing.assert_allclose(_warp(image, dx, dy), _remap(image, x + dx, y + dy), rtol=0, atol=tolerance)
+    expected = _remap(image, x + dx, y + dy)
+    np.testing.assert_allclose(_warp(image, dx, dy), expected, rtol=0, atol=tolerance)
 
 
 def test_zero_displacement_is_the_identity():
@@ -101,10 +102,11 @@ def test_scene_flow_warp_samples_where_its_mode_says(mode, level):
     # Level pixels on remap's grid; the estimate is in full-resolution pixels / 20.
     level_pixels = rng.integers(-6 * 32, 6 * 32, size=(BATCH, HEIGHT, WIDTH, 4)) * REMAP_STEP
     estimate = (level_pixels * 2.0**level / FLOW_SCALE).astype(np.float32)
-    warped = SceneFlowWarp(mode, level)([ops.convert_to_tensor(features), ops.convert_to_tensor(estimate)])
+    inputs = [ops.convert_to_tensor(features), ops.convert_to_tensor(estimate)]
+    warped = ops.convert_to_numpy(SceneFlowWarp(mode, level)(inputs))
     dx, dy = SAMPLING_OFFSETS[mode](*np.moveaxis(level_pixels, -1, 0))
     x, y = _grid(dx.shape)
-    np.testing.assert_allclose(ops.convert_to_numpy(warped), _remap(features, x + dx, y + dy), atol=1e-5)
+    np.testing.assert_allclose(warped, _remap(features, x + dx, y + dy), atol=1e-5)
 
 
 def test_scene_flow_warp_rejects_an_unknown_mode():
@@ -120,7 +122,8 @@ def _weighted_sum(weights):
 def test_gradient_with_respect_to_the_image_matches_finite_differences():
     rng = np.random.default_rng(3)
     image = rng.random((2, 3, 4, 2), dtype=np.float32)
-    dx, dy = (ops.convert_to_tensor(rng.uniform(-1.5, 1.5, size=(2, 3, 4)).astype(np.float32)) for _ in "xy")
+    displacement = rng.uniform(-1.5, 1.5, size=(2, 2, 3, 4)).astype(np.float32)
+    dx, dy = (ops.convert_to_tensor(d) for d in displacement)
     objective = _weighted_sum(rng.normal(size=image.shape).astype(np.float32))
 
     def fn(tensor):
