@@ -1,0 +1,25 @@
+"""`.keras` export: the loaded model computes exactly what the exported one did."""
+
+import keras
+import numpy as np
+import pytest
+
+from pwoc3d_keras.export import export_pwoc3d
+from pwoc3d_keras.models import load_pwoc3d
+from export_checks import random_images
+
+pytestmark = pytest.mark.multibackend
+
+
+def test_keras_round_trip_is_exact(checkpoint, tmp_path):
+    model = load_pwoc3d(checkpoint)
+    path = tmp_path / "pwoc3d.keras"
+    export_pwoc3d(model, path, format="keras", verbose=False)
+    assert [p.name for p in tmp_path.iterdir()] == ["pwoc3d.keras"]
+    images = random_images(1, 64, 128)
+    expected = model(images, training=False)
+    actual = load_pwoc3d(path)(images, training=False)
+    for key in ("scene_flow", "occlusion"):
+        np.testing.assert_array_equal(
+            keras.ops.convert_to_numpy(actual[key]), keras.ops.convert_to_numpy(expected[key])
+        )
