@@ -48,7 +48,8 @@ def add_parser(subparsers):
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("weights", metavar="WEIGHTS", help="a .keras model, .weights.h5 weights, or an authors' checkpoint prefix")
+    parser.add_argument("weights", metavar="WEIGHTS",
+                        help="a .keras model, .weights.h5 weights, or an authors' checkpoint prefix")
     parser.add_argument("inputs", nargs="+", metavar="INPUT", help="four image files, or one folder (see inputs)")
     parser.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="folder for the results")
     parser.add_argument("--batch-size", type=int, default=1, metavar="N",

@@ -133,7 +133,8 @@ def _panels(arrays, max_flow, max_disparity):
     if "image" not in arrays:
         del panels["image"]
     if max_flow is not None:
-        panels["flow"] = Panel(f"optical flow, saturated at {max_flow:g} px", flow_to_color(scene_flow[..., :2], max_flow))
+        flow = flow_to_color(scene_flow[..., :2], max_flow)
+        panels["flow"] = Panel(f"optical flow, saturated at {max_flow:g} px", flow)
     if max_disparity is not None:
         d0, d1 = disparity_pair_to_color(scene_flow[..., 2], scene_flow[..., 3], max_disparity)
         panels["d0"] = Panel(f"disparity t (d0), 0-{max_disparity:g} px", d0)
