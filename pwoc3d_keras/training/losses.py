@@ -11,6 +11,7 @@ import keras
 from keras import ops
 
 from pwoc3d_keras.constants import FLOW_SCALE, MULTISCALE_KEYS, TARGET_CHANNELS
+from pwoc3d_keras.layers.preprocessing import resize_bilinear
 
 PIXEL_REDUCTIONS = ("mean", "sum")
 
@@ -45,17 +46,13 @@ def _resize_to(images, reference):
     """Bilinear resize of `images` to the height and width of `reference`.
 
     Half-pixel centres, no antialiasing (TF2 `image.resize`, as the authors);
-    values are not rescaled. Both sizes must be static, as `keras.ops.image.resize`
-    requires (in a TF graph: a dataset whose elements have a fixed height and width).
+    values are not rescaled. Sizes may be dynamic (KITTI frames differ).
     """
     size, own_size = tuple(reference.shape[1:3]), tuple(images.shape[1:3])
-    if None in (*size, *own_size):
-        raise ValueError(
-            f"the loss needs static heights and widths; got shapes {tuple(images.shape)} and {tuple(reference.shape)}"
-        )
-    if own_size == size:
+    if None not in size and own_size == size:
         return images
-    return ops.image.resize(images, size, interpolation="bilinear", antialias=False)
+    shape = ops.shape(reference)
+    return resize_bilinear(images, (shape[1], shape[2]))
 
 
 def _safe_norm(x):

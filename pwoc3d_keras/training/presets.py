@@ -39,8 +39,7 @@ class TrainingPreset:
         mean_pixel: RGB mean the network subtracts.
         validation_regions: outlier regions of the validation metrics ("all", "bg", "fg").
         pretrained: the preset whose weights this recipe starts from, or None.
-        frame_size: (height, width) shared by every frame of the dataset, or None
-            where frames differ (KITTI); lets the pipeline declare static sizes.
+        frame_size: synthetic only: (height, width) of the rendered scenes.
         synthetic_size: synthetic only: (train samples, validation samples).
         time_budget_minutes: default wall-clock budget, or None for the full recipe.
     """
@@ -115,7 +114,6 @@ PRESETS = {
         vertical_flip=True,
         temporal_flip=True,
         mean_pixel=MEAN_PIXELS["flyingthings3d"],
-        frame_size=(540, 960),
     ),
     # Batch 1 and no crop: the authors crop only when batching, which KITTI's
     # slightly different frame sizes would otherwise prevent.

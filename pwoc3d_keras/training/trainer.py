@@ -19,7 +19,6 @@ import dataclasses
 import os
 
 import keras
-import tensorflow as tf
 
 from pwoc3d_keras.constants import SCENE_FLOW_KEY
 from pwoc3d_keras.errors import PWOC3DError
@@ -75,20 +74,8 @@ def compile_for_preset(model, preset, steps_per_epoch, initial_step=0, jit_compi
         optimizer.iterations.assign(initial_step)
 
 
-def _with_static_size(dataset, size):
-    """`dataset` with its images' and targets' height and width declared as `size`.
-
-    The losses resize with `keras.ops.image.resize`, which needs static sizes.
-    """
-    def declare(inputs, targets):
-        fix = lambda t: tf.ensure_shape(t, (None, *size, t.shape[-1]))  # noqa: E731
-        return tf.nest.map_structure(fix, inputs), tf.nest.map_structure(fix, targets)
-
-    return dataset.map(declare)
-
-
 def build_datasets(preset, train_source, val_source, output_keys, seed=0):
-    """(training dataset, validation dataset, whether both have static sizes) of a preset.
+    """(training dataset, validation dataset) of a preset.
 
     Training batches are shuffled, cropped, augmented and repeated forever;
     validation runs once over the split at batch 1. Synthetic validation
@@ -107,21 +94,13 @@ def build_datasets(preset, train_source, val_source, output_keys, seed=0):
         output_keys=output_keys,
     )
     val = make_dataset(val_source, batch_size=1, output_keys=output_keys, cache=preset.dataset == "synthetic")
-    train_size = preset.crop_size or preset.frame_size
-    if train_size is not None:
-        train = _with_static_size(train, train_size)
-    if preset.frame_size is not None:
-        val = _with_static_size(val, preset.frame_size)
-    return train, val, train_size is not None and preset.frame_size is not None
+    return train, val
 
 
 def _fit_stage(model, preset, train_source, val_source, output_dir, epochs, initial_epoch, steps_per_epoch,
                seed, verbose, budget, callbacks, jit_compile, run_eagerly):
     os.makedirs(output_dir, exist_ok=True)
-    train_data, val_data, static = build_datasets(preset, train_source, val_source, list(model.output), seed)
-    # Frames of different sizes (KITTI at batch 1) leave the TF graph without
-    # static sizes, which the losses need; eager steps see the real ones.
-    run_eagerly = run_eagerly or (not static and keras.backend.backend() == "tensorflow")
+    train_data, val_data = build_datasets(preset, train_source, val_source, list(model.output), seed)
     compile_for_preset(model, preset, steps_per_epoch, initial_epoch * steps_per_epoch, jit_compile, run_eagerly)
     stage_callbacks = training_callbacks(output_dir) + ([budget] if budget is not None else []) + list(callbacks)
     return model.fit(

@@ -179,9 +179,21 @@ def test_bad_arguments_are_named():
         MultiScaleLevelLoss("max")
     with pytest.raises(ValueError, match=r"9 channels.*\(2, 8, 12, 4\)"):
         FineTuningLoss()(np.zeros((2, 8, 12, 4), np.float32), np.zeros((2, 8, 12, 4), np.float32))
-    # A traced graph without fixed sizes (TF) cannot be resized by keras.ops.
-    with pytest.raises(ValueError, match=r"static.*\(None, None, None, 4\)"):
-        FineTuningLoss().call(keras.KerasTensor((None, None, None, 9)), keras.KerasTensor((None, None, None, 4)))
+
+
+def test_sizes_known_only_at_run_time():
+    """KITTI frames differ in size: a TF training graph sees heights and widths of None."""
+    if keras.backend.backend() != "tensorflow":
+        pytest.skip("tracing with unknown sizes is a TensorFlow graph's concern")
+    import tensorflow as tf
+
+    rng = np.random.default_rng(3)
+    target = np.concatenate([rng.normal(size=(1, 20, 30, 4)), np.ones((1, 20, 30, 5))], -1).astype("float32")
+    estimate = rng.normal(size=(1, 5, 8, 4)).astype("float32")
+    spec = [tf.TensorSpec((None, None, None, 9)), tf.TensorSpec((None, None, None, 4))]
+    for loss in (FineTuningLoss(), MultiScaleLevelLoss()):
+        traced = tf.function(loss.call, input_signature=spec)
+        np.testing.assert_allclose(traced(target, estimate), loss.call(target, estimate), rtol=1e-6)
 
 
 def _tiny_model():
