@@ -52,8 +52,6 @@ def test_reloaded_model_gives_identical_outputs(trained):
     np.testing.assert_array_equal(reloaded.predict(first, verbose=0), output)
 
 
-@pytest.mark.xfail(strict=True, reason="PWOC3DLayer builds its network after Layer.__init__ applied "
-                   "trainable=False, so a reloaded layer's network is trainable again")
 def test_reloaded_model_keeps_pwoc3d_frozen(trained):
     _, reloaded, _, _, _, _ = trained
     assert len(reloaded.trainable_weights) == 6

@@ -1,5 +1,7 @@
 """The cost volume (correlation) between left-t features and warped features."""
 
+import itertools
+
 import keras
 from keras import ops
 
@@ -28,9 +30,15 @@ def correlation(features, warped, offsets):
     channel mean by K is what the authors' code does (the paper divides by the
     channel count only); their weights expect it.
 
+    Consecutive offsets with the same row shift `dy` are taken together: one
+    slice of the padded rows, then one `take` gathers all their column
+    shifts, so a 2D volume is 9 such steps rather than 81 slices. That keeps the graph small,
+    which is most of the compile time of the whole network on TensorFlow and
+    JAX, and runs faster forward and backward.
+
     Args:
         features, warped: (batch, height, width, channels).
-        offsets: list of K (dy, dx) integer pairs.
+        offsets: list of K (dy, dx) integer pairs; the output channels follow it.
 
     Returns:
         (batch, height, width, K).
@@ -42,11 +50,15 @@ def correlation(features, warped, offsets):
     padded = ops.pad(warped, ((0, 0), (top, bottom), (left, right), (0, 0)))
     shape = ops.shape(features)
     height, width = shape[1], shape[2]
+    columns = ops.arange(width)[:, None]
     costs = []
-    for dy, dx in offsets:
-        shifted = padded[:, top + dy : top + dy + height, left + dx : left + dx + width, :]
-        costs.append(ops.mean(features * shifted, axis=-1))
-    return ops.stack(costs, axis=-1) / float(len(offsets))
+    for dy, run in itertools.groupby(offsets, key=lambda offset: offset[0]):
+        rows = padded[:, top + dy : top + dy + height]
+        shifts = ops.convert_to_tensor([left + dx for _, dx in run])
+        # (batch, height, width, shifts, channels): rows[b, y, x + shift, c].
+        shifted = ops.take(rows, columns + shifts[None, :], axis=2)
+        costs.append(ops.mean(features[:, :, :, None, :] * shifted, axis=-1))
+    return ops.concatenate(costs, axis=-1) / float(len(offsets))
 
 
 @keras.saving.register_keras_serializable(package="pwoc3d")

@@ -29,6 +29,8 @@ class PWOC3DLayer(keras.layers.Layer):
         self.pwoc3d_config = config if config is not None else PWOC3DConfig()
         self.return_all = bool(return_all)
         self.network = PWOC3D(self.pwoc3d_config, name="pwoc3d")
+        # `trainable=False` reached Layer.__init__ before the network existed.
+        self.network.trainable = self.trainable
 
     def call(self, images, training=None):
         outputs = self.network(images, training=training)
