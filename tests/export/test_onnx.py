@@ -1,0 +1,47 @@
+"""ONNX export: onnxruntime reproduces the Keras model at two sizes."""
+
+import keras
+import numpy as np
+import onnxruntime
+import pytest
+
+from pwoc3d_keras.constants import IMAGE_KEYS
+from pwoc3d_keras.export import export_pwoc3d
+from pwoc3d_keras.models import load_pwoc3d
+from export_checks import assert_close, random_images
+
+CASES = [(1, 64, 128), (2, 128, 192)]
+
+
+@pytest.fixture(scope="module")
+def session(checkpoint, tmp_path_factory):
+    path = tmp_path_factory.mktemp("onnx") / "pwoc3d.onnx"
+    export_pwoc3d(checkpoint, path, format="onnx", verbose=False)
+    return onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+
+
+@pytest.fixture(scope="module")
+def model(checkpoint):
+    return load_pwoc3d(checkpoint)
+
+
+def test_inputs_are_named_with_dynamic_batch_and_size(session):
+    inputs = {i.name: i for i in session.get_inputs()}
+    assert list(inputs) == list(IMAGE_KEYS)
+    for spec in inputs.values():
+        assert spec.type == "tensor(float)"
+        # Dynamic axes are symbolic (strings) in onnxruntime, fixed ones ints.
+        assert [isinstance(side, str) for side in spec.shape] == [True, True, True, False]
+        assert spec.shape[3] == 3
+    assert sorted(o.name for o in session.get_outputs()) == ["occlusion", "scene_flow"]
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_onnxruntime_reproduces_keras(session, model, case):
+    images = random_images(*case)
+    names = [o.name for o in session.get_outputs()]
+    actual = dict(zip(names, session.run(names, images)))
+    expected = model(images, training=False)
+    for key in names:
+        assert_close(actual[key], keras.ops.convert_to_numpy(expected[key]), f"{case} {key}")
+    assert actual["scene_flow"].dtype == np.float32
