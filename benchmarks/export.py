@@ -1,0 +1,170 @@
+"""Seconds per 375x1242 frame of PWOC-3D in Keras (each backend), as a SavedModel and in onnxruntime.
+
+Batch 1, float32, median of --runs frames after one warm-up frame. Every
+measurement runs in its own process (Keras fixes its backend at import; the
+SavedModel is loaded with TensorFlow alone, the ONNX file with onnxruntime
+alone), one after the other, and all figures are printed in one table.
+Keras runs as each backend compiles it: a `tf.function` for TensorFlow,
+`jax.jit` of the stateless call for JAX, eager `inference_mode` for PyTorch.
+
+Usage: python benchmarks/export.py [--runs 5] [--weights CHECKPOINT_OR_FILE]
+The weights default to the fixture checkpoint (a random full model) when
+../shared/fixtures is present, else a randomly initialised full model.
+"""
+
+import argparse
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+
+HERE = pathlib.Path(__file__).resolve().parent
+FIXTURES = HERE.parent.parent / "shared" / "fixtures"
+CHECKPOINT = FIXTURES / "official" / "checkpoint" / "pwoc3d-random"
+IMAGE_NAMES = ("left_t0", "right_t0", "left_t1", "right_t1")
+HEIGHT, WIDTH = 375, 1242
+
+
+def _images():
+    """The KITTI sample frame if present, else random images; NumPy, batch 1."""
+    import numpy as np
+
+    folder = FIXTURES / "kitti_sample"
+    if folder.is_dir():
+        from pwoc3d_keras.io.images import read_image
+
+        stems = ("il1", "ir1", "il2", "ir2")
+        return {name: read_image(folder / f"{stem}.png")[None] for name, stem in zip(IMAGE_NAMES, stems)}
+    rng = np.random.default_rng(0)
+    return {name: rng.random((1, HEIGHT, WIDTH, 3), dtype=np.float32) for name in IMAGE_NAMES}
+
+
+def _keras_forward(weights):
+    """The backend's compiled forward function of the model, returning NumPy."""
+    import keras
+
+    from pwoc3d_keras.models import load_pwoc3d
+
+    model = load_pwoc3d(weights)
+    backend = keras.backend.backend()
+    if backend == "jax":
+        import jax
+
+        state = ([v.value for v in model.trainable_variables],
+                 [v.value for v in model.non_trainable_variables])
+        run = jax.jit(lambda x: model.stateless_call(*state, x, training=False)[0]["scene_flow"])
+    elif backend == "tensorflow":
+        import tensorflow as tf
+
+        run = tf.function(lambda x: model(x, training=False)["scene_flow"])
+    else:
+        import torch
+
+        def run(x):
+            with torch.inference_mode():
+                return model(x, training=False)["scene_flow"]
+
+    def forward(images):
+        tensors = {k: keras.ops.convert_to_tensor(v) for k, v in images.items()}
+        return keras.ops.convert_to_numpy(run(tensors))
+
+    return forward
+
+
+def _saved_model_forward(folder):
+    import tensorflow as tf
+
+    serve = tf.saved_model.load(folder).signatures["serving_default"]
+    return lambda images: serve(**{k: tf.constant(v) for k, v in images.items()})["scene_flow"].numpy()
+
+
+def _onnx_forward(path):
+    import onnxruntime
+
+    session = onnxruntime.InferenceSession(path, providers=["CPUExecutionProvider"])
+    return lambda images: session.run(["scene_flow"], images)[0]
+
+
+def _measure(kind, target, runs):
+    """Runs in the child: one JSON line with the first and the median frame time."""
+    import numpy as np
+
+    images = _images()
+    forward = {"keras": _keras_forward, "saved_model": _saved_model_forward, "onnx": _onnx_forward}[kind](target)
+    start = time.perf_counter()
+    forward(images)
+    first = time.perf_counter() - start
+    times = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        forward(images)
+        times.append(time.perf_counter() - start)
+    print(json.dumps({"first_s": first, "median_s": float(np.median(times)), "min_s": float(np.min(times))}))
+
+
+def _child(kind, target, runs, backend="tensorflow"):
+    env = {**os.environ, "KERAS_BACKEND": backend, "TF_CPP_MIN_LOG_LEVEL": "2"}
+    command = [sys.executable, __file__, "--measure", kind, target, "--runs", str(runs)]
+    result = subprocess.run(command, env=env, capture_output=True, text=True)
+    if result.returncode != 0:
+        return None, result.stderr.strip().splitlines()[-1]
+    return json.loads(result.stdout.strip().splitlines()[-1]), None
+
+
+def _export(weights, folder):
+    """Export the SavedModel and the ONNX file; returns their paths and export seconds."""
+    os.environ["KERAS_BACKEND"] = "tensorflow"
+    from pwoc3d_keras.export import export_pwoc3d
+
+    paths, seconds = {}, {}
+    for format, name in (("saved_model", "saved_model"), ("onnx", "pwoc3d.onnx")):
+        start = time.perf_counter()
+        paths[format] = export_pwoc3d(weights, os.path.join(folder, name), format=format, verbose=False)
+        seconds[format] = time.perf_counter() - start
+    return paths, seconds
+
+
+def _default_weights(folder):
+    if CHECKPOINT.with_suffix(".index").exists():
+        return str(CHECKPOINT)
+    os.environ["KERAS_BACKEND"] = "tensorflow"
+    from pwoc3d_keras.models import PWOC3D
+
+    path = os.path.join(folder, "random.keras")
+    PWOC3D().save(path)
+    return path
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--runs", type=int, default=5, help="timed frames per row after one warm-up (default 5)")
+    parser.add_argument("--weights", default=None,
+                        help="anything load_pwoc3d reads (default: the fixture checkpoint, else random init)")
+    parser.add_argument("--measure", nargs=2, metavar=("KIND", "TARGET"), help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.measure:
+        return _measure(*args.measure, args.runs)
+
+    with tempfile.TemporaryDirectory(prefix="pwoc3d-bench-") as folder:
+        weights = args.weights or _default_weights(folder)
+        paths, export_s = _export(weights, folder)
+        rows = [(f"keras ({b})", "keras", weights, b, None) for b in ("tensorflow", "jax", "torch")]
+        rows += [("saved_model (tf.saved_model.load)", "saved_model", paths["saved_model"], "tensorflow",
+                  export_s["saved_model"]),
+                 ("onnxruntime (CPU)", "onnx", paths["onnx"], "tensorflow", export_s["onnx"])]
+        print(f"PWOC-3D, {HEIGHT}x{WIDTH} frame, batch 1, float32, median of {args.runs} runs; weights {weights}")
+        print(f"{'runtime':<36}{'median s':>10}{'min s':>8}{'first s':>9}{'export s':>10}")
+        for label, kind, target, backend, exported in rows:
+            result, error = _child(kind, target, args.runs, backend)
+            if error:
+                print(f"{label:<36}failed: {error}")
+                continue
+            export = f"{exported:>10.1f}" if exported is not None else f"{'-':>10}"
+            print(f"{label:<36}{result['median_s']:>10.3f}{result['min_s']:>8.3f}{result['first_s']:>9.1f}{export}")
+
+
+if __name__ == "__main__":
+    main()
