@@ -49,7 +49,8 @@ def test_reloaded_model_gives_identical_outputs(trained):
     first = {key: value[:1] for key, value in inputs.items()}
     output = model.predict(first, verbose=0)
     assert output.shape == (1, 64, 64, 1) and np.all((output > 0) & (output < 1))
-    np.testing.assert_array_equal(reloaded.predict(first, verbose=0), output)
+    # Equal up to the run-to-run round-off of multi-threaded float reductions.
+    np.testing.assert_allclose(reloaded.predict(first, verbose=0), output, rtol=0, atol=1e-6)
 
 
 def test_reloaded_model_keeps_pwoc3d_frozen(trained):

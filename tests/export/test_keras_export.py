@@ -11,7 +11,7 @@ from export_checks import random_images
 pytestmark = pytest.mark.multibackend
 
 
-def test_keras_round_trip_is_exact(checkpoint, tmp_path):
+def test_keras_round_trip(checkpoint, tmp_path):
     model = load_pwoc3d(checkpoint)
     path = tmp_path / "pwoc3d.keras"
     export_pwoc3d(model, path, format="keras", verbose=False)
@@ -19,7 +19,9 @@ def test_keras_round_trip_is_exact(checkpoint, tmp_path):
     images = random_images(1, 64, 128)
     expected = model(images, training=False)
     actual = load_pwoc3d(path)(images, training=False)
+    # Equal up to the run-to-run round-off of multi-threaded float reductions.
     for key in ("scene_flow", "occlusion"):
-        np.testing.assert_array_equal(
-            keras.ops.convert_to_numpy(actual[key]), keras.ops.convert_to_numpy(expected[key])
+        reference = keras.ops.convert_to_numpy(expected[key])
+        np.testing.assert_allclose(
+            keras.ops.convert_to_numpy(actual[key]), reference, rtol=0, atol=1e-6 * np.abs(reference).max()
         )

@@ -25,6 +25,17 @@ def expected(fixtures_dir):
     return reference_outputs(fixtures_dir)
 
 
+def assert_same_model(a, b, images):
+    """Identical weights, and outputs equal up to the run-to-run float round-off
+    of TensorFlow's multi-threaded reductions (~1e-9 here)."""
+    for wa, wb in zip(a.weights, b.weights):
+        np.testing.assert_array_equal(keras.ops.convert_to_numpy(wa), keras.ops.convert_to_numpy(wb))
+    before, after = a.predict(images, verbose=0), b.predict(images, verbose=0)
+    assert set(before) == set(after)
+    for key in before:
+        np.testing.assert_allclose(after[key], before[key], rtol=0, atol=1e-6 * np.abs(before[key]).max(), err_msg=key)
+
+
 def random_images(batch=1, height=64, width=128, seed=0):
     rng = np.random.default_rng(seed)
     return {key: rng.random((batch, height, width, 3), dtype=np.float32) for key in IMAGE_KEYS}
@@ -131,10 +142,7 @@ def test_keras_file_round_trip(official, tmp_path):
     official.save(path)
     loaded = keras.saving.load_model(path)
     assert isinstance(loaded, PWOC3D)
-    images = random_images(seed=1)
-    a, b = official.predict(images, verbose=0), loaded.predict(images, verbose=0)
-    for key in a:
-        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert_same_model(official, loaded, random_images(seed=1))
 
 
 def test_layer_inside_a_user_model_round_trips(tmp_path):
@@ -142,12 +150,8 @@ def test_layer_inside_a_user_model_round_trips(tmp_path):
     scene_flow = PWOC3DLayer(PWOC3DConfig(variant="fpn"))(inputs)
     head = keras.layers.Conv2D(2, 3, padding="same", name="head")(scene_flow)
     user = keras.Model(inputs, {"scene_flow": scene_flow, "head": head})
-    images = random_images(batch=2, seed=2)
-    before = user.predict(images, verbose=0)
     user.save(tmp_path / "user.keras")
-    after = keras.saving.load_model(tmp_path / "user.keras").predict(images, verbose=0)
-    for key in before:
-        np.testing.assert_array_equal(before[key], after[key], err_msg=key)
+    assert_same_model(user, keras.saving.load_model(tmp_path / "user.keras"), random_images(batch=2, seed=2))
 
 
 def test_layer_returns_all_outputs_on_request():
