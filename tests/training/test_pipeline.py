@@ -101,7 +101,8 @@ def test_crops_mixed_sizes_to_one_window_for_inputs_and_targets():
     for inputs, targets in dataset.take(3):
         target = np.asarray(targets["scene_flow"])
         for key in IMAGE_KEYS:
-            np.testing.assert_array_equal(np.asarray(inputs[key])[..., :2] * 1000.0, target[..., :2])
+            # Images hold coordinates / 1000 (images live in [0, 1]): float32 round-off only.
+            np.testing.assert_allclose(np.asarray(inputs[key])[..., :2] * 1000.0, target[..., :2], atol=1e-3)
         # A crop of a coordinate image is its top-left corner plus the grid.
         y, x = np.mgrid[:64, :64]
         for crop in target:
