@@ -13,6 +13,7 @@ from keras import ops
 
 from backend_gradients import central_differences, gradient
 from pwoc3d_keras.layers.cost_volume import CostVolume, correlation, displacements
+from round_trip import assert_layer_round_trips
 
 pytestmark = pytest.mark.multibackend
 
@@ -122,18 +123,5 @@ def test_gradient_matches_finite_differences(dimension, argument):
 
 
 def test_config_round_trip_and_keras_file(tmp_path):
-    rng = np.random.default_rng(8)
-    features, warped = rng.normal(size=(2, 2, 5, 7, 3)).astype(np.float32)
-    layer = CostVolume(search_range=2, dimension=1, name="cost_1d")
-    inputs = [ops.convert_to_tensor(features), ops.convert_to_tensor(warped)]
-    expected = ops.convert_to_numpy(layer(inputs))
-
-    clone = CostVolume.from_config(layer.get_config())
-    assert clone.get_config() == layer.get_config()
-    np.testing.assert_array_equal(ops.convert_to_numpy(clone(inputs)), expected)
-
-    assert keras.saving.get_registered_name(CostVolume) == "pwoc3d>CostVolume"
-    symbolic = [keras.Input(shape=features.shape[1:]), keras.Input(shape=warped.shape[1:])]
-    keras.Model(symbolic, layer(symbolic)).save(tmp_path / "cost_volume.keras")
-    loaded = keras.saving.load_model(tmp_path / "cost_volume.keras")
-    np.testing.assert_array_equal(ops.convert_to_numpy(loaded(inputs)), expected)
+    features, warped = np.random.default_rng(8).normal(size=(2, 2, 5, 7, 3)).astype(np.float32)
+    assert_layer_round_trips(CostVolume(search_range=2, dimension=1, name="cost_1d"), [features, warped], tmp_path)

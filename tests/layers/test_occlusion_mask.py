@@ -6,6 +6,7 @@ import pytest
 from keras import ops
 
 from pwoc3d_keras.layers.occlusion import OcclusionMask
+from round_trip import assert_layer_round_trips
 
 pytestmark = pytest.mark.multibackend
 
@@ -40,16 +41,4 @@ def test_occluded_pixels_vanish_and_visible_ones_pass_unchanged():
 
 def test_config_round_trip_and_keras_file(tmp_path):
     warped, mask = _inputs(2)
-    layer = OcclusionMask(name="mask_flow")
-    inputs = [ops.convert_to_tensor(warped), ops.convert_to_tensor(mask)]
-    expected = ops.convert_to_numpy(layer(inputs))
-
-    clone = OcclusionMask.from_config(layer.get_config())
-    assert clone.get_config() == layer.get_config()
-    np.testing.assert_array_equal(ops.convert_to_numpy(clone(inputs)), expected)
-
-    assert keras.saving.get_registered_name(OcclusionMask) == "pwoc3d>OcclusionMask"
-    symbolic = [keras.Input(shape=warped.shape[1:]), keras.Input(shape=mask.shape[1:])]
-    keras.Model(symbolic, layer(symbolic)).save(tmp_path / "occlusion.keras")
-    loaded = keras.saving.load_model(tmp_path / "occlusion.keras")
-    np.testing.assert_array_equal(ops.convert_to_numpy(loaded(inputs)), expected)
+    assert_layer_round_trips(OcclusionMask(name="mask_flow"), [warped, mask], tmp_path)

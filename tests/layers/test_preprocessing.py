@@ -18,6 +18,7 @@ from pwoc3d_keras.layers.preprocessing import (
     network_size,
     resize_bilinear,
 )
+from round_trip import assert_layer_round_trips
 
 pytestmark = pytest.mark.multibackend
 
@@ -136,35 +137,16 @@ def test_postprocessing_rescales_for_the_rounding_to_64_on_request(rescale):
     np.testing.assert_allclose(output, np.broadcast_to(expected, output.shape), rtol=1e-6)
 
 
-def _assert_round_trips(layer, arrays, tmp_path):
-    """Equal config, and equal outputs from `from_config` and from a saved .keras model."""
-    inputs = _tensors(arrays)
-    expected = ops.convert_to_numpy(layer(inputs))
-    clone = layer.__class__.from_config(layer.get_config())
-    assert clone.get_config() == layer.get_config()
-    # A config rebuilds the layer; its weights travel separately.
-    clone.build([a.shape for a in arrays])
-    clone.set_weights(layer.get_weights())
-    np.testing.assert_array_equal(ops.convert_to_numpy(clone(inputs)), expected)
-
-    name = layer.__class__.__name__
-    assert keras.saving.get_registered_name(layer.__class__) == f"pwoc3d>{name}"
-    symbolic = [keras.Input(shape=a.shape[1:]) for a in arrays]
-    keras.Model(symbolic, layer(symbolic)).save(tmp_path / f"{name}.keras")
-    loaded = keras.saving.load_model(tmp_path / f"{name}.keras")
-    np.testing.assert_array_equal(ops.convert_to_numpy(loaded(inputs)), expected)
-
-
 def test_preprocessing_config_round_trip_and_keras_file(tmp_path):
     images = _images(2)
     layer = Preprocessing(mean_pixel=MEAN_PIXELS["spring"], name="preprocessing")
     layer.build([image.shape for image in images])
     # A checkpoint sets the weight, not the config: the file must carry it.
     layer.mean_pixel.assign(np.float32(MEAN_PIXELS["kitti"]))
-    _assert_round_trips(layer, images, tmp_path)
+    assert_layer_round_trips(layer, images, tmp_path)
 
 
 def test_postprocessing_config_round_trip_and_keras_file(tmp_path):
     estimate = np.random.default_rng(3).normal(size=(2, *LEVEL_2_SIZE, 4)).astype(np.float32)
     layer = Postprocessing(rescale=True, name="postprocessing")
-    _assert_round_trips(layer, _postprocessing_inputs(estimate), tmp_path)
+    assert_layer_round_trips(layer, _postprocessing_inputs(estimate), tmp_path)

@@ -13,6 +13,7 @@ from keras import ops
 from backend_gradients import central_differences, gradient
 from pwoc3d_keras.constants import FLOW_SCALE
 from pwoc3d_keras.layers.warp import SceneFlowWarp, bilinear_warp
+from round_trip import assert_layer_round_trips
 
 pytestmark = pytest.mark.multibackend
 
@@ -167,16 +168,4 @@ def test_config_round_trip_and_keras_file(tmp_path):
     rng = np.random.default_rng(5)
     features = rng.random((BATCH, HEIGHT, WIDTH, 3), dtype=np.float32)
     estimate = rng.normal(size=(BATCH, HEIGHT, WIDTH, 4)).astype(np.float32)
-    layer = SceneFlowWarp("cross", 3, name="warp_cross")
-    inputs = [ops.convert_to_tensor(features), ops.convert_to_tensor(estimate)]
-    expected = ops.convert_to_numpy(layer(inputs))
-
-    clone = SceneFlowWarp.from_config(layer.get_config())
-    assert clone.get_config() == layer.get_config()
-    np.testing.assert_array_equal(ops.convert_to_numpy(clone(inputs)), expected)
-
-    assert keras.saving.get_registered_name(SceneFlowWarp) == "pwoc3d>SceneFlowWarp"
-    symbolic = [keras.Input(shape=features.shape[1:]), keras.Input(shape=estimate.shape[1:])]
-    keras.Model(symbolic, layer(symbolic)).save(tmp_path / "warp.keras")
-    loaded = keras.saving.load_model(tmp_path / "warp.keras")
-    np.testing.assert_array_equal(ops.convert_to_numpy(loaded(inputs)), expected)
+    assert_layer_round_trips(SceneFlowWarp("cross", 3, name="warp_cross"), [features, estimate], tmp_path)
