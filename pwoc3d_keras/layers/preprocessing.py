@@ -57,7 +57,7 @@ def resize_bilinear(images, size):
     return _resize_axis(_resize_axis(images, 2, width), 1, height)
 
 
-def _check_images(images):
+def check_images(images):
     """Raise a clear error for anything that is not four RGB images of one size.
 
     Sizes are checked where they are known (eager calls, JAX and PyTorch);
@@ -117,7 +117,7 @@ class Preprocessing(keras.layers.Layer):
         )
 
     def call(self, images):
-        _check_images(images)
+        check_images(images)
         shape = ops.shape(images[0])
         size = network_size(shape[1], shape[2])
         return [

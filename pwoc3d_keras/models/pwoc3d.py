@@ -15,6 +15,7 @@ from pwoc3d_keras.layers import (
     Preprocessing,
     SceneFlowWarp,
 )
+from pwoc3d_keras.layers.preprocessing import check_images
 from pwoc3d_keras.models.config import PWOC3DConfig
 from pwoc3d_keras.models.context_network import context_network
 from pwoc3d_keras.models.feature_pyramid import feature_pyramid_network
@@ -171,10 +172,12 @@ class PWOC3D(keras.Model):
         self.pwoc3d_config = config
 
     def __call__(self, inputs, *args, **kwargs):
-        # Before Keras' own input checks, so that a wrong number of images
-        # gets our message, and a list is keyed in IMAGE_KEYS order rather
-        # than Keras' sorted-key order.
-        return super().__call__(as_image_dict(inputs), *args, **kwargs)
+        # Before Keras' own input checks (whose messages vary between Keras
+        # versions), so that bad images get ours, and a list is keyed in
+        # IMAGE_KEYS order rather than Keras' sorted-key order.
+        images = as_image_dict(inputs)
+        check_images([images[key] for key in IMAGE_KEYS])
+        return super().__call__(images, *args, **kwargs)
 
     def get_config(self):
         return {"config": self.pwoc3d_config.to_dict(), "name": self.name, "trainable": self.trainable}
