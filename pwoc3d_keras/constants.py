@@ -20,6 +20,9 @@ PYRAMID_LEVELS = (6, 5, 4, 3, 2)
 MULTISCALE_KEYS = tuple(f"level_{level}" for level in PYRAMID_LEVELS)
 OCCLUSION_KEY = "occlusion"
 
+# Flow larger than this in |u| or |v| marks "unknown" (the .sfl / Middlebury convention).
+UNKNOWN_FLOW_THRESHOLD = 1e9
+
 # Internal estimates are in full-resolution pixels divided by this factor.
 FLOW_SCALE = 20.0
 

@@ -22,11 +22,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from pwoc3d_keras.constants import UNKNOWN_FLOW_THRESHOLD
 from pwoc3d_keras.errors import FormatError
 from pwoc3d_keras.io.atomic import atomic_open
-
-# Flow larger than this marks "unknown" (the .sfl / .flo convention).
-UNKNOWN_FLOW_THRESHOLD = 1e9
 
 
 class StereoCalibration(NamedTuple):

@@ -11,9 +11,8 @@ exceeds 1e9, a disparity is unknown where it is <= 0.
 
 import numpy as np
 
+from pwoc3d_keras.constants import UNKNOWN_FLOW_THRESHOLD
 from pwoc3d_keras.io.flo import read_tagged, write_tagged
-
-UNKNOWN_FLOW_THRESHOLD = 1e9
 
 
 def read_sfl(path):

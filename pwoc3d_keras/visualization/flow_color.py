@@ -20,10 +20,9 @@ the right (+u) is red, to the left (-u) cyan-blue, down (+v) yellow and up
 
 import numpy as np
 
+from pwoc3d_keras.constants import UNKNOWN_FLOW_THRESHOLD
 from pwoc3d_keras.visualization import _checks
 
-# Flow larger than this marks "unknown" in the Middlebury and .sfl files.
-UNKNOWN_FLOW_THRESHOLD = 1e9
 
 # (number of steps, start RGB, index of the channel that ramps, ramp direction)
 _WHEEL_SEGMENTS = (
