@@ -33,6 +33,7 @@ import pathlib
 import numpy as np
 
 from pwoc3d_keras.constants import IMAGE_KEYS
+from pwoc3d_keras.data.ground_truth import finite_scene_flow
 from pwoc3d_keras.errors import FormatError
 from pwoc3d_keras.io.images import read_image
 from pwoc3d_keras.io.pfm import read_pfm
@@ -184,9 +185,7 @@ class FlyingThings3D(collections.abc.Sequence):
             _check_grid(path, array, grid)
         # The third flow channel is 0 padding of the PFM colour layout.
         values = np.stack([flow[..., 0], flow[..., 1], disparity, disparity + change], axis=-1)
-        valid = np.isfinite(values)
-        valid[..., :2] = np.all(valid[..., :2], axis=-1, keepdims=True)
-        return np.where(valid, values, 0).astype(np.float32), valid.astype(np.float32)
+        return finite_scene_flow(values)
 
 
 def _check_grid(path, array, grid):

@@ -26,6 +26,7 @@ import re
 import numpy as np
 
 from pwoc3d_keras.constants import IMAGE_KEYS
+from pwoc3d_keras.data.ground_truth import finite_scene_flow
 from pwoc3d_keras.errors import FormatError
 from pwoc3d_keras.io.images import read_image
 from pwoc3d_keras.io.spring_h5 import read_spring_disparity, read_spring_flow
@@ -160,9 +161,7 @@ class Spring(collections.abc.Sequence):
                 raise FormatError(f"{path}: size {stored[key].shape[:2]} is not twice the images' {tuple(grid)}")
         flow, d0, d1 = (stored[key][::2, ::2] for key in ("flow", "disp1", "disp2"))
         values = np.stack([flow[..., 0], flow[..., 1], d0, d1], axis=-1)
-        valid = np.isfinite(values)
-        valid[..., :2] = np.all(valid[..., :2], axis=-1, keepdims=True)
-        return np.where(valid, values, 0).astype(np.float32), valid.astype(np.float32)
+        return finite_scene_flow(values)
 
     def _gt_path(self, scene, folder, frame, extension):
         return self._folder / scene / folder / f"{folder}_{frame:04d}.{extension}"
