@@ -7,19 +7,42 @@ default so that a bare `pytest` works.
 
 import os
 import pathlib
+import sys
 
 os.environ.setdefault("KERAS_BACKEND", "tensorflow")
 os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
 
 import pytest  # noqa: E402
 
-REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
-SHARED = REPO_ROOT.parent / "shared"
-FIXTURES = SHARED / "fixtures"
+# The fixture helpers (recipe checkpoint, authors'-format writer) live beside
+# the model tests; tests in other folders use them through the fixtures below.
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent / "models"))
+
+import recipe  # noqa: E402
 
 
 @pytest.fixture(scope="session")
-def fixtures_dir():
-    if not FIXTURES.is_dir():
-        pytest.fail(f"reference fixtures not found at {FIXTURES}; ../shared must lie beside the repository")
-    return FIXTURES
+def recipe_checkpoint(tmp_path_factory):
+    """`recipe_checkpoint(variant)`: the prefix of the rebuilt recipe checkpoint
+    ("occ": full model, "noocc": fpn), written once per session in the authors' format."""
+    prefixes = {}
+
+    def prefix(variant):
+        if variant not in prefixes:
+            folder = tmp_path_factory.mktemp(f"recipe-{variant}")
+            prefixes[variant] = recipe.write_recipe_checkpoint(str(folder / f"pwoc3d-{variant}"), variant)
+        return prefixes[variant]
+
+    return prefix
+
+
+@pytest.fixture(scope="session")
+def recipe_scenes():
+    """Scene name -> its four images, a batch of one keyed by IMAGE_KEYS (PNG / 255)."""
+    return {scene: recipe.scene_images(scene) for scene in recipe.SCENES}
+
+
+@pytest.fixture(scope="session")
+def recipe_reference():
+    """The reference arrays of the recipe fixture (see tests/models/recipe.py)."""
+    return recipe.reference_outputs()

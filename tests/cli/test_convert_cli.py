@@ -15,8 +15,8 @@ pytestmark = pytest.mark.multibackend
 
 
 @pytest.fixture(scope="module")
-def prefix(fixtures_dir):
-    return str(fixtures_dir / "official" / "checkpoint" / "pwoc3d-random")
+def prefix(recipe_checkpoint):
+    return recipe_checkpoint("occ")
 
 
 @pytest.mark.parametrize("suffix", [".weights.h5", ".keras"])

@@ -9,8 +9,8 @@ from pwoc3d_keras.models import load_pwoc3d
 
 
 @pytest.fixture(scope="module")
-def prefix(fixtures_dir):
-    return str(fixtures_dir / "official" / "checkpoint" / "pwoc3d-random")
+def prefix(recipe_checkpoint):
+    return recipe_checkpoint("occ")
 
 
 def test_existing_file_is_kept_without_overwrite(prefix, tmp_path, capsys):

@@ -15,6 +15,7 @@ import pytest
 
 from pwoc3d_keras.cli import main
 from pwoc3d_keras.io.sfl import read_sfl
+from recipe import RECIPE
 
 pytestmark = pytest.mark.multibackend
 
@@ -22,8 +23,8 @@ FRAMES = ("000.png", "001.png", "002.png")
 
 
 @pytest.fixture(scope="module")
-def checkpoint(fixtures_dir):
-    return str(fixtures_dir / "official" / "checkpoint" / "pwoc3d-random")
+def checkpoint(recipe_checkpoint):
+    return recipe_checkpoint("occ")
 
 
 @pytest.fixture(scope="module")
@@ -46,15 +47,15 @@ def shared_model(monkeypatch, loaded_model, checkpoint):
 
 
 @pytest.fixture
-def sequence(tmp_path, fixtures_dir):
-    """A stereo sequence of three 64x128 frames cut from the KITTI sample (two samples)."""
-    crops = {"left": ("il1", "il2", "il1"), "right": ("ir1", "ir2", "ir1")}
+def sequence(tmp_path):
+    """A stereo sequence of three 64x128 frames cut from a recipe scene (two samples)."""
+    crops = {"left": ("left_t0", "left_t1", "left_t0"), "right": ("right_t0", "right_t1", "right_t0")}
     for side, sources in crops.items():
         (tmp_path / "seq" / side).mkdir(parents=True)
         for offset, (frame, source) in enumerate(zip(FRAMES, sources)):
-            image = cv2.imread(str(fixtures_dir / "kitti_sample" / f"{source}.png"))
-            column = 400 + 16 * offset
-            cv2.imwrite(str(tmp_path / "seq" / side / frame), image[150:214, column : column + 128])
+            image = cv2.imread(str(RECIPE / "inputs" / "scene200x333" / f"{source}.png"))
+            column = 100 + 16 * offset
+            cv2.imwrite(str(tmp_path / "seq" / side / frame), image[120:184, column : column + 128])
     return tmp_path / "seq"
 
 

@@ -4,6 +4,6 @@ import pytest
 
 
 @pytest.fixture(scope="session")
-def checkpoint(fixtures_dir):
-    """The authors'-format checkpoint of a randomly initialised full model."""
-    return str(fixtures_dir / "official" / "checkpoint" / "pwoc3d-random")
+def checkpoint(recipe_checkpoint):
+    """An authors'-format checkpoint of a full model (the recipe fixture's)."""
+    return recipe_checkpoint("occ")

@@ -9,6 +9,7 @@ import pytest
 
 from pwoc3d_keras.errors import FormatError
 from pwoc3d_keras.io.images import read_image, write_image
+from recipe import RECIPE
 
 GREY, RGB, RGBA = 0, 2, 6
 
@@ -69,9 +70,9 @@ def test_not_an_image_names_path(tmp_path):
         read_image(path)
 
 
-def test_kitti_fixture_reads(fixtures_dir):
-    image = read_image(fixtures_dir / "kitti_sample" / "il1.png")
-    assert image.shape == (375, 1242, 3) and image.dtype == np.float32
+def test_recipe_fixture_reads():
+    image = read_image(RECIPE / "inputs" / "scene200x333" / "left_t0.png")
+    assert image.shape == (200, 333, 3) and image.dtype == np.float32
     assert 0.0 <= image.min() and image.max() <= 1.0
 
 

@@ -5,13 +5,19 @@ attaching `tf.Variable`s to nested trackable objects along the same paths
 makes `tf.train.Checkpoint` write exactly those keys.
 """
 
+import pathlib
+
 import tensorflow as tf
 
 SUFFIX = "/.ATTRIBUTES/VARIABLE_VALUE"
 
 
 def write_checkpoint(prefix, tensors):
-    """Write `tensors` (key -> array) as a checkpoint at `prefix`; returns the prefix."""
+    """Write `tensors` (key -> array) as a checkpoint at `prefix`; returns the prefix.
+
+    Like legacy tf.keras `save_weights`, it also names the prefix in its
+    folder's `checkpoint` file, so that the folder resolves to it.
+    """
     root = tf.Module()
     nodes = {(): root}
     for key, value in tensors.items():
@@ -25,4 +31,8 @@ def write_checkpoint(prefix, tensors):
                 setattr(node, parents[depth], nodes[path])
             node = nodes[path]
         setattr(node, leaf, tf.Variable(value))
-    return tf.train.Checkpoint(root=root).write(prefix)
+    written = pathlib.Path(tf.train.Checkpoint(root=root).write(prefix))
+    (written.parent / "checkpoint").write_text(
+        f'model_checkpoint_path: "{written.name}"\nall_model_checkpoint_paths: "{written.name}"\n'
+    )
+    return str(written)

@@ -1,5 +1,7 @@
 """Loading the authors' checkpoints: every key mapped, bad checkpoints named."""
 
+import os
+
 import numpy as np
 import pytest
 
@@ -9,19 +11,20 @@ from authors_checkpoint import write_checkpoint
 from pwoc3d_keras.errors import CheckpointError
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, load_pwoc3d
 from pwoc3d_keras.models.checkpoint import (
+    MEAN_PIXEL_KEY,
     assign_checkpoint,
     checkpoint_variables,
     checkpoint_variant,
     read_checkpoint,
 )
-from reference import checkpoint_prefix
+from recipe import VARIANTS, keys
 
 pytestmark = pytest.mark.multibackend
 
 
 @pytest.fixture(scope="module")
-def tensors(fixtures_dir):
-    return read_checkpoint(checkpoint_prefix(fixtures_dir))
+def tensors(recipe_checkpoint):
+    return read_checkpoint(recipe_checkpoint("occ"))
 
 
 @pytest.fixture(scope="module")
@@ -29,16 +32,15 @@ def full_model():
     return PWOC3D(PWOC3DConfig(variant="full"))
 
 
-def test_every_checkpoint_key_maps_to_one_model_variable(tensors, full_model, fixtures_dir):
-    import json
-
-    listed = json.loads((fixtures_dir / "official" / "official_checkpoint_variables.json").read_text())
-    listed.pop("_CHECKPOINTABLE_OBJECT_GRAPH")
-    variables = checkpoint_variables(full_model)
-    assert set(variables) == set(listed) == set(tensors)
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+def test_every_checkpoint_key_maps_to_one_model_variable(variant, recipe_checkpoint):
+    # keys.json lists the keys and shapes the authors' code writes.
+    listed = {**keys(variant), MEAN_PIXEL_KEY: (3,)}
+    variables = checkpoint_variables(PWOC3D(PWOC3DConfig(variant=VARIANTS[variant])))
+    assert set(variables) == set(listed) == set(read_checkpoint(recipe_checkpoint(variant)))
     assert len({id(v) for v in variables.values()}) == len(variables)
     for key, shape in listed.items():
-        assert tuple(variables[key].shape) == tuple(shape), key
+        assert tuple(variables[key].shape) == shape, key
 
 
 def test_loaded_weights_equal_the_checkpoint(tensors, full_model):
@@ -47,16 +49,16 @@ def test_loaded_weights_equal_the_checkpoint(tensors, full_model):
         np.testing.assert_array_equal(keras.ops.convert_to_numpy(variable), tensors[key], err_msg=key)
 
 
-def test_checkpoint_paths_prefix_index_or_folder(fixtures_dir):
-    prefix = checkpoint_prefix(fixtures_dir)
-    for path in (prefix, prefix + ".index", str(fixtures_dir / "official" / "checkpoint")):
+def test_checkpoint_paths_prefix_index_or_folder(recipe_checkpoint):
+    prefix = recipe_checkpoint("occ")
+    for path in (prefix, prefix + ".index", os.path.dirname(prefix)):
         assert len(read_checkpoint(path)) == 209
 
 
-def test_no_occlusion_checkpoint_loads_as_fpn(tensors, tmp_path):
-    without = {k: v for k, v in tensors.items() if not k.startswith("occlusion_estimators/")}
-    prefix = write_checkpoint(str(tmp_path / "pwoc3d-noocc"), without)
-    assert checkpoint_variant(read_checkpoint(prefix)) == "fpn"
+def test_no_occlusion_checkpoint_loads_as_fpn(recipe_checkpoint):
+    prefix = recipe_checkpoint("noocc")
+    without = read_checkpoint(prefix)
+    assert len(without) == 133 and checkpoint_variant(without) == "fpn"
     model = load_pwoc3d(prefix)
     assert model.pwoc3d_config.variant == "fpn"
     for key, variable in checkpoint_variables(model).items():

@@ -1,4 +1,4 @@
-"""The PWOC-3D model against the authors' reference outputs, and its contract."""
+"""The PWOC-3D model's contract (parity with the authors' outputs is in test_parity.py)."""
 
 import numpy as np
 import pytest
@@ -7,22 +7,14 @@ import keras
 
 from pwoc3d_keras.constants import IMAGE_KEYS, MULTISCALE_KEYS, OCCLUSION_KEY, SCENE_FLOW_KEY
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, PWOC3DLayer, load_pwoc3d
-from reference import CROPS, checkpoint_prefix, frame, reference_outputs, relative_error
 
 pytestmark = pytest.mark.multibackend
 
-# The issue's bound: max abs difference <= 1e-4 of the array's max magnitude.
-FIDELITY = 1e-4
-
 
 @pytest.fixture(scope="module")
-def official(fixtures_dir):
-    return load_pwoc3d(checkpoint_prefix(fixtures_dir))
-
-
-@pytest.fixture(scope="module")
-def expected(fixtures_dir):
-    return reference_outputs(fixtures_dir)
+def official(recipe_checkpoint):
+    """A full model loaded from an authors'-format checkpoint (the recipe's)."""
+    return load_pwoc3d(recipe_checkpoint("occ"))
 
 
 def assert_same_model(a, b, images):
@@ -39,22 +31,6 @@ def assert_same_model(a, b, images):
 def random_images(batch=1, height=64, width=128, seed=0):
     rng = np.random.default_rng(seed)
     return {key: rng.random((batch, height, width, 3), dtype=np.float32) for key in IMAGE_KEYS}
-
-
-def test_full_frame_matches_the_authors(official, expected, fixtures_dir):
-    prediction = official.predict(frame(fixtures_dir), verbose=0)[SCENE_FLOW_KEY][0]
-    assert prediction.shape == expected["full_prediction"].shape == (375, 1242, 4)
-    assert relative_error(prediction, expected["full_prediction"]) <= FIDELITY
-
-
-@pytest.mark.parametrize("crop", sorted(CROPS))
-def test_crops_and_multiscale_estimates_match_the_authors(official, expected, fixtures_dir, crop):
-    outputs = official.predict(frame(fixtures_dir, *CROPS[crop]), verbose=0)
-    assert relative_error(outputs[SCENE_FLOW_KEY][0], expected[f"{crop}_prediction"]) <= FIDELITY
-    for key in MULTISCALE_KEYS:
-        reference = expected[f"{crop}_{key.replace('_', '')}"]
-        assert outputs[key][0].shape == reference.shape, key
-        assert relative_error(outputs[key][0], reference) <= FIDELITY, key
 
 
 def test_mean_pixel_comes_from_the_checkpoint(official):
@@ -101,14 +77,13 @@ def test_a_list_in_image_key_order_equals_the_dict(official):
     np.testing.assert_array_equal(keras.ops.convert_to_numpy(as_dict), keras.ops.convert_to_numpy(as_list))
 
 
-def test_rescaled_output_multiplies_by_the_resize_ratio(fixtures_dir):
-    images = frame(fixtures_dir)
-    plain = load_pwoc3d(checkpoint_prefix(fixtures_dir))
-    rescaled = load_pwoc3d(checkpoint_prefix(fixtures_dir), PWOC3DConfig(rescale_output=True))
-    a = plain.predict(images, verbose=0)[SCENE_FLOW_KEY]
+def test_rescaled_output_multiplies_by_the_resize_ratio(official, recipe_checkpoint, recipe_scenes):
+    images = recipe_scenes["scene200x333"]
+    rescaled = load_pwoc3d(recipe_checkpoint("occ"), PWOC3DConfig(rescale_output=True))
+    a = official.predict(images, verbose=0)[SCENE_FLOW_KEY]
     b = rescaled.predict(images, verbose=0)[SCENE_FLOW_KEY]
-    # 375 x 1242 runs at 384 x 1216.
-    np.testing.assert_allclose(b, a * np.array([1242 / 1216, 375 / 384, 1242 / 1216, 1242 / 1216]), rtol=1e-5, atol=1e-7)
+    # 200 x 333 runs at 192 x 320.
+    np.testing.assert_allclose(b, a * np.array([333 / 320, 200 / 192, 333 / 320, 333 / 320]), rtol=1e-5, atol=1e-7)
 
 
 @pytest.mark.parametrize(
