@@ -17,7 +17,6 @@ below give, for each sub-model, our layer names in the authors' order.
 import os
 
 import numpy as np
-import tensorflow as tf
 
 from pwoc3d_keras.constants import PYRAMID_LEVELS
 from pwoc3d_keras.errors import CheckpointError
@@ -101,6 +100,8 @@ def resolve_checkpoint(path):
     """The checkpoint prefix for `path`: a prefix, its `.index` file, or a folder."""
     path = os.fspath(path)
     if os.path.isdir(path):
+        import tensorflow as tf
+
         prefix = tf.train.latest_checkpoint(path)
         if prefix is None:
             raise CheckpointError(f"no TensorFlow checkpoint found in folder {path}")
@@ -113,6 +114,10 @@ def resolve_checkpoint(path):
 
 def read_checkpoint(path):
     """Read an authors' checkpoint into a dict key -> NumPy array (weights only)."""
+    # TensorFlow only here and in `resolve_checkpoint`: importing the model
+    # under JAX or PyTorch must not load it.
+    import tensorflow as tf
+
     prefix = resolve_checkpoint(path)
     if not os.path.exists(prefix + ".index"):
         raise CheckpointError(f"checkpoint index not found: {prefix}.index")
