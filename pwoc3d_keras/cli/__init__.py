@@ -31,7 +31,11 @@ def build_parser():
 
 
 def main(argv=None):
-    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
+    # The start-up lines are INFO lines: shown only to a user who asks for INFO.
+    if os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2") != "0":
+        from pwoc3d_keras.cli.tensorflow_logs import hide_start_up_lines
+
+        hide_start_up_lines()
     args = build_parser().parse_args(argv)
     from pwoc3d_keras.errors import PWOC3DError
 
