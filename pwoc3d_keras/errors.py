@@ -11,3 +11,7 @@ class FormatError(PWOC3DError):
 
 class CheckpointError(PWOC3DError):
     """A checkpoint does not match the network it is loaded into."""
+
+
+class DownloadError(PWOC3DError):
+    """Published weights could not be fetched: no network, an interrupted or corrupt download."""

@@ -13,6 +13,12 @@ from pwoc3d_keras.models.checkpoint import (
     resolve_checkpoint,
 )
 from pwoc3d_keras.models.config import PWOC3DConfig
+from pwoc3d_keras.models.pretrained import (
+    PRETRAINED,
+    is_pretrained_name,
+    pretrained_config,
+    pretrained_weights,
+)
 from pwoc3d_keras.models.pwoc3d import PWOC3D
 
 
@@ -52,6 +58,9 @@ def _model_for_weights(path):
 def load_pwoc3d(path, config=None):
     """Load PWOC-3D from `path`, whichever of our users' formats it is in.
 
+    - a name of the authors' published weights (`"kitti"`, `"ft3d"`, see
+      `pretrained.PRETRAINED`) that is not an existing path: downloaded and
+      converted on first use, then read from the Keras cache offline;
     - `model.keras`: a saved Keras model (architecture and weights);
     - `model.weights.h5`: Keras weights; the variant is recognised from the file;
     - the authors' TF2 checkpoint: its prefix (`.../pwoc3d-kitti`), its
@@ -59,10 +68,13 @@ def load_pwoc3d(path, config=None):
       (with or without occlusion) and the mean pixel come from the checkpoint.
 
     `config` (a PWOC3DConfig) overrides the variant read off the file, e.g.
-    to set `rescale_output`. Raises FileNotFoundError naming a missing path
-    and CheckpointError for weights of another network.
+    to set `rescale_output`. Raises FileNotFoundError naming a missing path,
+    CheckpointError for weights of another network, and DownloadError when
+    published weights cannot be fetched.
     """
     path = os.fspath(path)
+    if is_pretrained_name(path):
+        return load_pwoc3d(pretrained_weights(path), config or pretrained_config(path))
     if path.endswith(".keras"):
         if not os.path.isfile(path):
             raise FileNotFoundError(f"model file not found: {path}")
@@ -76,8 +88,9 @@ def load_pwoc3d(path, config=None):
     prefix = resolve_checkpoint(path)
     if not os.path.exists(prefix + ".index"):
         raise FileNotFoundError(
-            f"no weights at {path}: expected a .keras or .weights.h5 file, or an "
-            f"authors' checkpoint ({prefix}.index)"
+            f"no weights at {path}: expected a .keras or .weights.h5 file, an "
+            f"authors' checkpoint ({prefix}.index), or a name of the published weights "
+            f"({', '.join(PRETRAINED)})"
         )
     tensors = read_checkpoint(prefix)
     model = PWOC3D(config or PWOC3DConfig(variant=checkpoint_variant(tensors)))
