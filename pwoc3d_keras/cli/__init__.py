@@ -1,9 +1,10 @@
-"""The `pwoc3d` command: convert, train, evaluate, predict, visualize, export.
+"""The `pwoc3d` command: convert, train, evaluate, predict, visualize, export, weights.
 
 Each subcommand lives in its own module with `add_parser(subparsers)` and
 `run(args) -> int`. Exit codes: 0 success, 1 runtime failure, 2 bad usage or
 bad input (a missing file, weights of another network, an existing output
-without --overwrite).
+without --overwrite). Published weights that cannot be downloaded are a runtime
+failure (1).
 """
 
 import argparse
@@ -11,7 +12,7 @@ import importlib
 import os
 import sys
 
-SUBCOMMANDS = ("convert", "train", "evaluate", "predict", "visualize", "export")
+SUBCOMMANDS = ("convert", "train", "evaluate", "predict", "visualize", "export", "weights")
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
 
@@ -37,10 +38,13 @@ def main(argv=None):
 
         hide_start_up_lines()
     args = build_parser().parse_args(argv)
-    from pwoc3d_keras.errors import PWOC3DError
+    from pwoc3d_keras.errors import DownloadError, PWOC3DError
 
     try:
         return args.run(args)
+    except DownloadError as error:
+        print(f"pwoc3d {args.command}: error: {error}", file=sys.stderr)
+        return EXIT_FAILURE
     except (PWOC3DError, FileNotFoundError, FileExistsError) as error:
         print(f"pwoc3d {args.command}: error: {error}", file=sys.stderr)
         return EXIT_USAGE

@@ -19,7 +19,8 @@ def add_parser(subparsers):
             "mean pixel are taken from the checkpoint."
         ),
     )
-    parser.add_argument("checkpoint", help="checkpoint prefix (e.g. data/pwoc3d-kitti), its .index file, or its folder")
+    parser.add_argument("checkpoint", help="checkpoint prefix (e.g. data/pwoc3d-kitti), its .index file, its folder, "
+                             "or a name of the published weights (kitti, ft3d; see 'pwoc3d weights')")
     parser.add_argument("-o", "--output", required=True, help="output file ending in .weights.h5 or .keras")
     parser.add_argument("--overwrite", action="store_true", help="replace the output if it exists")
     parser.set_defaults(run=run)

@@ -19,7 +19,8 @@ def add_parser(subparsers):
             "estimate. '--dataset synthetic' scores the held-out scenes of 'pwoc3d train'."
         ),
     )
-    parser.add_argument("weights", help="weights: .keras, .weights.h5 or an authors' checkpoint")
+    parser.add_argument("weights", help="weights: .keras, .weights.h5, an authors' checkpoint, or a name "
+                                        "of the published weights (kitti, ft3d; see 'pwoc3d weights')")
     parser.add_argument("--dataset", required=True, choices=DATASETS, help="dataset to score on")
     parser.add_argument("--data-root", help="the dataset's folder (not needed for synthetic)")
     parser.add_argument("--split", default="val", help="split (default %(default)s: the authors' validation split)")

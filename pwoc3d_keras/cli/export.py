@@ -24,8 +24,9 @@ def add_parser(subparsers):
     )
     parser.add_argument(
         "weights",
-        help="a .keras model, .weights.h5 weights, or an authors' checkpoint "
-             "(prefix, .index file or folder)",
+        help="a .keras model, .weights.h5 weights, an authors' checkpoint "
+             "(prefix, .index file or folder), or a name of the published weights "
+             "(kitti, ft3d; see 'pwoc3d weights')",
     )
     parser.add_argument(
         "-o", "--output", required=True,

@@ -49,7 +49,8 @@ def add_parser(subparsers):
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("weights", metavar="WEIGHTS",
-                        help="a .keras model, .weights.h5 weights, or an authors' checkpoint prefix")
+                        help="a .keras model, .weights.h5 weights, an authors' checkpoint prefix, "
+                             "or a name of the published weights (kitti, ft3d; see 'pwoc3d weights')")
     parser.add_argument("inputs", nargs="+", metavar="INPUT", help="four image files, or one folder (see inputs)")
     parser.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="folder for the results")
     parser.add_argument("--batch-size", type=int, default=1, metavar="N",
