@@ -7,6 +7,9 @@ default so that a bare `pytest` works.
 
 import os
 import pathlib
+import resource
+import signal
+import subprocess
 import sys
 
 os.environ.setdefault("KERAS_BACKEND", "tensorflow")
@@ -19,6 +22,39 @@ import pytest  # noqa: E402
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent / "models"))
 
 import recipe  # noqa: E402
+
+
+# What the `full_disk` folder holds before writes fail.
+FULL_DISK_BYTES = 1 << 20
+
+
+def _limit_file_size():
+    # Ignored, SIGXFSZ no longer kills the child: the write fails with EFBIG.
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (FULL_DISK_BYTES, FULL_DISK_BYTES))
+
+
+@pytest.fixture(params=["tmpfs", "file_size_limit"])
+def full_disk(request, tmp_path):
+    """`(folder, preexec_fn)`: a child process started with `preexec_fn` cannot write `FULL_DISK_BYTES` there.
+
+    "tmpfs": a tmpfs of that size mounted on `folder` (ENOSPC; skipped where
+    mounting is not permitted). "file_size_limit": `RLIMIT_FSIZE` in the child
+    with SIGXFSZ ignored (EFBIG, for any file of the child, wherever it is).
+    """
+    folder = tmp_path / "disk"
+    folder.mkdir()
+    if request.param == "file_size_limit":
+        yield folder, _limit_file_size
+        return
+    mount = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={FULL_DISK_BYTES}", "tmpfs", str(folder)],
+                           capture_output=True, text=True)
+    if mount.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs: {mount.stderr.strip()}")
+    try:
+        yield folder, None
+    finally:
+        subprocess.run(["umount", str(folder)], check=True)
 
 
 @pytest.fixture(scope="session")

@@ -9,9 +9,9 @@ place.
 import contextlib
 import os
 import shutil
-import tempfile
 
 from pwoc3d_keras.errors import PWOC3DError
+from pwoc3d_keras.io.atomic import make_temporary, storage_errors
 
 
 def check_output(path, overwrite, folder):
@@ -41,22 +41,24 @@ def _remove(path):
 def atomic_directory(path):
     """Yield an empty temporary folder beside `path`; put it at `path` on success.
 
-    On an exception the temporary folder is deleted and `path` is untouched.
+    The folder is one of `pwoc3d_keras.io.atomic`'s temporaries (removed by a
+    later write there if this process is killed), with the mode `os.mkdir`
+    gives. On an exception the temporary folder is deleted and `path` is untouched.
     An existing `path` is replaced only after the body succeeded; it is
     renamed aside and restored if the final rename fails.
     """
-    path = os.path.abspath(os.fspath(path))
+    given, path = os.fspath(path), os.path.abspath(os.fspath(path))
     parent = os.path.dirname(path)
-    os.makedirs(parent, exist_ok=True)
-    tmp = tempfile.mkdtemp(prefix=".tmp-", dir=parent)
+    tmp = make_temporary(parent, directory=True)
     try:
-        yield tmp
+        with storage_errors(given):
+            yield tmp
     except BaseException:
         _remove(tmp)
         raise
     backup = None
     if os.path.lexists(path):
-        backup = tempfile.mkdtemp(prefix=".old-", dir=parent)
+        backup = make_temporary(parent, ".old", directory=True)
         os.rmdir(backup)
         os.replace(path, backup)
     try:
