@@ -1,6 +1,7 @@
 """The cost volume (correlation) between left-t features and warped features."""
 
 import itertools
+import math
 
 import keras
 from keras import ops
@@ -22,13 +23,23 @@ def displacements(search_range, dimension):
 
 
 def correlation(features, warped, offsets):
-    """Normalised correlation of `features` with shifted copies of `warped`.
+    """Scaled dot products of `features` with shifted copies of `warped`.
 
-        cv[b, y, x, k] = mean_c(features[b, y, x, c] * warped[b, y + dy_k, x + dx_k, c]) / K
+        cv[b, y, x, k] = sum_c(features[b, y, x, c] * warped[b, y + dy_k, x + dx_k, c]) / sqrt(C)
 
-    where K = len(offsets) and `warped` is zero outside the map. Dividing the
-    channel mean by K is what the authors' code does (the paper divides by the
-    channel count only); their weights expect it.
+    where C is the channel count and `warped` is zero outside the map. This is
+    the normalisation of RAFT's correlation: for features of unit variance the
+    costs are of order one, the scale of the features they are concatenated
+    with in the scene flow estimator.
+
+    The authors' code computes `mean_c(...) / K` instead (K = len(offsets);
+    the paper divides by C only), which is this volume times 1 / (K sqrt(C)):
+    between 1e-8 and 1e-5 for a freshly initialised network, 1,000 to 100,000
+    times smaller than the features beside them, so training from scratch
+    never learns to use the costs. The two differ by a constant factor, so
+    the checkpoint loader folds 1 / (K sqrt(C)) into the estimators' first
+    convolution (`authors_cost_volume_factor`) and the authors' weights give
+    their numbers exactly.
 
     Consecutive offsets with the same row shift `dy` are taken together: one
     slice of the padded rows, then one `take` gathers all their column
@@ -57,8 +68,16 @@ def correlation(features, warped, offsets):
         shifts = ops.convert_to_tensor([left + dx for _, dx in run])
         # (batch, height, width, shifts, channels): rows[b, y, x + shift, c].
         shifted = ops.take(rows, columns + shifts[None, :], axis=2)
-        costs.append(ops.mean(features[:, :, :, None, :] * shifted, axis=-1))
-    return ops.concatenate(costs, axis=-1) / float(len(offsets))
+        costs.append(ops.sum(features[:, :, :, None, :] * shifted, axis=-1))
+    return ops.concatenate(costs, axis=-1) / math.sqrt(features.shape[-1])
+
+
+def authors_cost_volume_factor(channels, offsets):
+    """The authors' cost volume divided by `correlation`'s: 1 / (K sqrt(C)).
+
+    Their `mean_c(...) / K` is `sum_c(...) / (C K)`; ours is `sum_c(...) / sqrt(C)`.
+    """
+    return 1.0 / (len(offsets) * math.sqrt(channels))
 
 
 @keras.saving.register_keras_serializable(package="pwoc3d")

@@ -12,16 +12,26 @@ keys name each sub-model and count its layers with weights in creation order:
 
 `tf.train.load_checkpoint` reads them without any model code; the tables
 below give, for each sub-model, our layer names in the authors' order.
+
+One array is stored differently: our cost volumes are the authors' times
+K sqrt(C) (see `layers.cost_volume.correlation`), so the cost-volume input
+rows of each scene flow estimator's first kernel are the authors' times
+1 / (K sqrt(C)). `assign_checkpoint` and `checkpoint_tensors` convert, and the
+network computes exactly what the authors' does.
 """
 
+import collections
 import os
 
+import keras
 import numpy as np
 
 from pwoc3d_keras.constants import PYRAMID_LEVELS
 from pwoc3d_keras.errors import CheckpointError
+from pwoc3d_keras.layers.cost_volume import authors_cost_volume_factor
 from pwoc3d_keras.models.context_network import LAYERS as CONTEXT_LAYERS
 from pwoc3d_keras.models.feature_pyramid import ENCODER
+from pwoc3d_keras.models.pwoc3d import WARPED
 
 FEATURE_PYRAMID_ORDER = [name for name, _, _ in ENCODER] + ["pyramid_top"] + [
     name
@@ -96,6 +106,37 @@ def checkpoint_variables(model):
     return variables
 
 
+def _cost_volume_factors(model):
+    """{estimator first-kernel key: (input channels,) authors' cost volume / ours}.
+
+    1 / (K sqrt(C)) on the channels each cost volume feeds, 1 on the rest
+    (features and up-sampled estimates, stored as the authors store them).
+    """
+    factors = {}
+    for index, level in enumerate(PYRAMID_LEVELS):
+        key = _variable_key(f"sceneflow_estimators/{index}", 0, "kernel")
+        kernel = model.get_layer(f"scene_flow_estimator_{level}").get_layer(SCENE_FLOW_ORDER[0]).kernel
+        column = np.ones(kernel.shape[2], dtype=np.float64)
+        start = 0
+        for image_key, _ in WARPED:
+            volume = model.get_layer(f"cost_volume_{image_key}_{level}")
+            channels = volume.input[0].shape[-1]
+            column[start : start + len(volume.offsets)] = authors_cost_volume_factor(channels, volume.offsets)
+            start += len(volume.offsets)
+        factors[key] = column[None, None, :, None]
+    return factors
+
+
+def checkpoint_tensors(model):
+    """`model`'s weights as the authors' checkpoint holds them: key -> NumPy array."""
+    factors = _cost_volume_factors(model)
+    tensors = {}
+    for key, variable in checkpoint_variables(model).items():
+        value = keras.ops.convert_to_numpy(variable).astype(np.float64)
+        tensors[key] = (value / factors[key] if key in factors else value).astype(np.float32)
+    return tensors
+
+
 def resolve_checkpoint(path):
     """The checkpoint prefix for `path`: a prefix, its `.index` file, or a folder."""
     path = os.fspath(path)
@@ -153,19 +194,37 @@ def assign_checkpoint(model, tensors, source="checkpoint"):
     ]
     problems = []
     if missing:
-        problems.append("missing keys: " + ", ".join(missing))
+        problems.append("missing keys: " + _first_few(missing, ", "))
     if unexpected:
-        problems.append("unexpected keys: " + ", ".join(unexpected))
+        problems.append("unexpected keys: " + _first_few(unexpected, ", "))
     if mis_shaped:
-        problems.append("mis-shaped keys: " + "; ".join(mis_shaped))
+        problems.append("mis-shaped keys: " + _first_few(mis_shaped, "; "))
     if problems:
         raise CheckpointError(
             f"{source} does not match PWOC-3D variant {model.pwoc3d_config.variant!r} "
             f"({len(missing)} missing, {len(unexpected)} unexpected, "
             f"{len(mis_shaped)} mis-shaped): " + " | ".join(problems)
+            + f" | the checkpoint holds {len(tensors)} arrays, under {_scopes(tensors)}"
         )
+    factors = _cost_volume_factors(model)
     for key, variable in variables.items():
-        variable.assign(np.asarray(tensors[key], dtype=variable.dtype))
+        value = np.asarray(tensors[key], dtype=np.float64)
+        if key in factors:
+            value = value * factors[key]
+        variable.assign(value.astype(variable.dtype))
+
+
+def _first_few(items, separator, shown=3):
+    """The first `shown` of `items` and how many more: a foreign checkpoint has hundreds."""
+    more = f" and {len(items) - shown} more" if len(items) > shown else ""
+    return separator.join(items[:shown]) + more
+
+
+def _scopes(keys, shown=5):
+    """The most common top-level scopes of checkpoint `keys`, with their counts: what the file holds."""
+    counts = collections.Counter(key.split("/", 1)[0] for key in keys)
+    more = f" and {len(counts) - shown} more scopes" if len(counts) > shown else ""
+    return ", ".join(f"{scope}/ ({count})" for scope, count in counts.most_common(shown)) + more
 
 
 def load_authors_checkpoint(model, path):

@@ -2,8 +2,9 @@
 
 The loops follow the channel layout of the reference document: 1D channel
 i = 0..2r compares f1(x, y) with w(x - i, y); 2D channel (a + r) * (2r + 1) + (b + r)
-compares f1(x, y) with w(x + b, y + a); w is zero outside the map and every
-channel mean is divided by the channel count K of the volume.
+compares f1(x, y) with w(x + b, y + a); w is zero outside the map. Ours is
+the channel sum divided by sqrt(C); the authors' the channel mean divided by
+the channel count K of the volume.
 """
 
 import keras
@@ -12,7 +13,12 @@ import pytest
 from keras import ops
 
 from backend_gradients import central_differences, gradient
-from pwoc3d_keras.layers.cost_volume import CostVolume, correlation, displacements
+from pwoc3d_keras.layers.cost_volume import (
+    CostVolume,
+    authors_cost_volume_factor,
+    correlation,
+    displacements,
+)
 from round_trip import assert_layer_round_trips
 
 pytestmark = pytest.mark.multibackend
@@ -25,7 +31,8 @@ def _match(features, warped, b, y, x, yy, xx):
     return 0.0
 
 
-def _reference_1d(features, warped, search_range):
+def _authors_1d(features, warped, search_range):
+    """The authors' 1D volume: channel means divided by K = 2r + 1."""
     count = 2 * search_range + 1
     out = np.zeros(features.shape[:3] + (count,))
     for b, y, x in np.ndindex(features.shape[:3]):
@@ -34,7 +41,8 @@ def _reference_1d(features, warped, search_range):
     return out
 
 
-def _reference_2d(features, warped, search_range):
+def _authors_2d(features, warped, search_range):
+    """The authors' 2D volume: channel means divided by K = (2r + 1)^2."""
     side = 2 * search_range + 1
     out = np.zeros(features.shape[:3] + (side * side,))
     for b, y, x in np.ndindex(features.shape[:3]):
@@ -45,7 +53,14 @@ def _reference_2d(features, warped, search_range):
     return out
 
 
-REFERENCES = {1: _reference_1d, 2: _reference_2d}
+AUTHORS = {1: _authors_1d, 2: _authors_2d}
+
+
+def _reference(dimension, features, warped, search_range):
+    """Ours from the loops: channel sum / sqrt(C) = channel mean * sqrt(C)."""
+    mean_over_k = AUTHORS[dimension](features, warped, search_range)
+    count = (2 * search_range + 1) ** dimension
+    return mean_over_k * count * np.sqrt(features.shape[-1])
 
 
 def _cost_volume(features, warped, search_range, dimension):
@@ -60,9 +75,20 @@ def test_matches_numpy_loop(dimension, search_range):
     rng = np.random.default_rng(dimension * 10 + search_range)
     # Fewer rows than the 2D search reaches, so some offsets see no pixel at all.
     features, warped = rng.normal(size=(2, 2, 5, 11, 3)).astype(np.float32)
-    expected = REFERENCES[dimension](features, warped, search_range)
+    expected = _reference(dimension, features, warped, search_range)
     volume = _cost_volume(features, warped, search_range, dimension)
-    np.testing.assert_allclose(volume, expected, atol=1e-6)
+    np.testing.assert_allclose(volume, expected, atol=1e-5)
+
+
+@pytest.mark.parametrize("dimension", [1, 2])
+def test_authors_factor_turns_ours_into_the_authors_volume(dimension):
+    """The factor the checkpoint loader folds into the estimators' kernels."""
+    rng = np.random.default_rng(dimension)
+    features, warped = rng.normal(size=(2, 1, 6, 11, 5)).astype(np.float32)
+    offsets = displacements(4, dimension)
+    volume = _cost_volume(features, warped, 4, dimension)
+    factor = authors_cost_volume_factor(features.shape[-1], offsets)
+    np.testing.assert_allclose(volume * factor, AUTHORS[dimension](features, warped, 4), atol=1e-7)
 
 
 def _unit_features(rng, shape):
@@ -80,7 +106,7 @@ def test_1d_peak_of_a_shifted_copy_is_at_its_disparity():
     volume = _cost_volume(features, warped, 4, 1)
     inside = volume[:, :, disparity:]
     assert np.all(np.argmax(inside, axis=-1) == disparity)
-    np.testing.assert_allclose(inside[..., disparity], 1.0 / (8 * 9), rtol=1e-5)
+    np.testing.assert_allclose(inside[..., disparity], 1.0 / np.sqrt(8), rtol=1e-5)
 
 
 def test_2d_peak_of_a_shifted_copy_is_at_its_offset():
@@ -93,7 +119,7 @@ def test_2d_peak_of_a_shifted_copy_is_at_its_offset():
     channel = (dy + 4) * 9 + (dx + 4)
     inside = volume[:, -dy:, : 12 - dx]
     assert np.all(np.argmax(inside, axis=-1) == channel)
-    np.testing.assert_allclose(inside[..., channel], 1.0 / (8 * 81), rtol=1e-5)
+    np.testing.assert_allclose(inside[..., channel], 1.0 / np.sqrt(8), rtol=1e-5)
 
 
 def test_displacements_rejects_a_third_dimension():

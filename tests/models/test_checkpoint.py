@@ -13,6 +13,7 @@ from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, load_pwoc3d
 from pwoc3d_keras.models.checkpoint import (
     MEAN_PIXEL_KEY,
     assign_checkpoint,
+    checkpoint_tensors,
     checkpoint_variables,
     checkpoint_variant,
     read_checkpoint,
@@ -43,10 +44,39 @@ def test_every_checkpoint_key_maps_to_one_model_variable(variant, recipe_checkpo
         assert tuple(variables[key].shape) == shape, key
 
 
+FIRST_KERNEL = "sceneflow_estimators/{}/layer_with_weights-0/kernel/.ATTRIBUTES/VARIABLE_VALUE"
+
+
+def _assert_model_holds(model, tensors):
+    """Every variable is the checkpoint's array; the estimators' first kernels
+    hold theirs in our cost-volume scale, and convert back to float32 round-off."""
+    first_kernels = {FIRST_KERNEL.format(index) for index in range(5)}
+    for key, variable in checkpoint_variables(model).items():
+        if key not in first_kernels:
+            np.testing.assert_array_equal(keras.ops.convert_to_numpy(variable), tensors[key], err_msg=key)
+    stored = checkpoint_tensors(model)
+    for key in first_kernels:
+        np.testing.assert_allclose(stored[key], tensors[key], rtol=1e-6, atol=0, err_msg=key)
+
+
 def test_loaded_weights_equal_the_checkpoint(tensors, full_model):
     assign_checkpoint(full_model, tensors)
-    for key, variable in checkpoint_variables(full_model).items():
-        np.testing.assert_array_equal(keras.ops.convert_to_numpy(variable), tensors[key], err_msg=key)
+    _assert_model_holds(full_model, tensors)
+
+
+@pytest.mark.parametrize("index, channels", [(0, 196), (4, 32)])
+def test_cost_volume_rows_are_stored_in_our_scale(tensors, full_model, index, channels):
+    """Ours is the authors' cost volume times K sqrt(C): its kernel rows are theirs / (K sqrt(C))."""
+    assign_checkpoint(full_model, tensors)
+    level = 6 - index
+    ours = keras.ops.convert_to_numpy(
+        full_model.get_layer(f"scene_flow_estimator_{level}").get_layer("conv1").kernel
+    )
+    theirs = tensors[FIRST_KERNEL.format(index)]
+    root = np.sqrt(channels)
+    np.testing.assert_allclose(ours[:, :, :9], theirs[:, :, :9] / (9 * root), rtol=1e-6)
+    np.testing.assert_allclose(ours[:, :, 9:171], theirs[:, :, 9:171] / (81 * root), rtol=1e-6)
+    np.testing.assert_array_equal(ours[:, :, 171:], theirs[:, :, 171:])
 
 
 def test_checkpoint_paths_prefix_index_or_folder(recipe_checkpoint):
@@ -61,8 +91,7 @@ def test_no_occlusion_checkpoint_loads_as_fpn(recipe_checkpoint):
     assert len(without) == 133 and checkpoint_variant(without) == "fpn"
     model = load_pwoc3d(prefix)
     assert model.pwoc3d_config.variant == "fpn"
-    for key, variable in checkpoint_variables(model).items():
-        np.testing.assert_array_equal(keras.ops.convert_to_numpy(variable), without[key], err_msg=key)
+    _assert_model_holds(model, without)
 
 
 def test_missing_key_is_named_and_nothing_is_assigned(tensors, full_model):
