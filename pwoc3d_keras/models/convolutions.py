@@ -1,16 +1,52 @@
 """The convolution blocks every PWOC-3D sub-network is made of."""
 
+import math
+
 import keras
+
+NEGATIVE_SLOPE = 0.1
+# Orthogonal kernels keep the mean square of a layer's input, and LeakyReLU
+# then keeps (1 + slope^2) / 2 of it; this gain undoes that loss (He et al.'s
+# argument for ReLU networks). The authors' gain of 1 shrinks the features
+# by 1.4x per layer: conv6b starts 60x smaller than the image, and the cost
+# volumes, products of two features, 3,600x smaller. Initialisation only:
+# loaded weights replace it.
+LEAKY_RELU_GAIN = math.sqrt(2.0 / (1.0 + NEGATIVE_SLOPE**2))
 
 
 @keras.saving.register_keras_serializable(package="pwoc3d")
 def leaky_relu(x):
     """LeakyReLU with slope 0.1, the activation of the whole network."""
-    return keras.ops.leaky_relu(x, negative_slope=0.1)
+    return keras.ops.leaky_relu(x, negative_slope=NEGATIVE_SLOPE)
+
+
+def _orthogonal(activation):
+    """Orthogonal kernels as the authors', with `LEAKY_RELU_GAIN` before a LeakyReLU."""
+    return keras.initializers.Orthogonal(gain=LEAKY_RELU_GAIN if activation is leaky_relu else 1.0)
+
+
+@keras.saving.register_keras_serializable(package="pwoc3d")
+class BilinearUpsampling(keras.initializers.Initializer):
+    """Kernel of a 4x4 stride-2 transposed convolution that upsamples bilinearly.
+
+    Each output channel copies its own input channel (the kernel is diagonal
+    in the channels) through the separable filter `[1, 3, 3, 1] / 4` per axis,
+    which, with 'same' padding, is bilinear interpolation with half-pixel
+    centres: out[2i] = (in[i - 1] + 3 in[i]) / 4, out[2i + 1] = (3 in[i] + in[i + 1]) / 4.
+
+    Shape: (4, 4, channels, channels), Keras' (height, width, out, in) layout.
+    """
+
+    def __call__(self, shape, dtype=None):
+        if len(shape) != 4 or shape[:2] != (4, 4) or shape[2] != shape[3]:
+            raise ValueError(f"BilinearUpsampling needs a (4, 4, C, C) kernel; got shape {tuple(shape)}")
+        taps = keras.ops.convert_to_tensor([0.25, 0.75, 0.75, 0.25], dtype=dtype)
+        spatial = taps[:, None] * taps[None, :]
+        return spatial[:, :, None, None] * keras.ops.eye(shape[2], dtype=dtype)[None, None]
 
 
 def conv(filters, name, kernel_size=3, strides=1, dilation_rate=1, activation=leaky_relu):
-    """A 'same'-padded convolution with the authors' orthogonal initialisation."""
+    """A 'same'-padded convolution with orthogonal initialisation."""
     return keras.layers.Conv2D(
         filters,
         kernel_size,
@@ -18,19 +54,22 @@ def conv(filters, name, kernel_size=3, strides=1, dilation_rate=1, activation=le
         padding="same",
         dilation_rate=dilation_rate,
         activation=activation,
-        kernel_initializer="orthogonal",
+        kernel_initializer=_orthogonal(activation),
         name=name,
     )
 
 
-def upconv(filters, name, activation=leaky_relu):
-    """A 4x4, stride-2 transposed convolution: doubles height and width."""
+def upconv(filters, name, activation=leaky_relu, kernel_initializer=None):
+    """A 4x4, stride-2 transposed convolution: doubles height and width.
+
+    `kernel_initializer` defaults to the orthogonal one of `conv`.
+    """
     return keras.layers.Conv2DTranspose(
         filters,
         4,
         strides=2,
         padding="same",
         activation=activation,
-        kernel_initializer="orthogonal",
+        kernel_initializer=kernel_initializer or _orthogonal(activation),
         name=name,
     )

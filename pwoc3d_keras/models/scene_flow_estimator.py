@@ -2,7 +2,7 @@
 
 import keras
 
-from pwoc3d_keras.models.convolutions import conv, upconv
+from pwoc3d_keras.models.convolutions import BilinearUpsampling, conv, upconv
 
 
 def scene_flow_estimator(level, input_channels):
@@ -18,7 +18,8 @@ def scene_flow_estimator(level, input_channels):
     Outputs: at level 2, `(features (batch, h, w, 32), estimate (batch, h, w, 4))`
     for the context network; above it, `(estimate, up_flow, up_feature)` with
     two learned 4x4 stride-2 transposed convolutions to (batch, 2h, 2w, 4)
-    (the paper upsamples bilinearly; the authors' code and weights use these).
+    (the paper upsamples bilinearly; the authors' code and weights use these;
+    the estimate's starts as a bilinear upsampling).
     """
     inputs = keras.Input(shape=(None, None, input_channels), name="cost_and_features")
     x = inputs
@@ -29,6 +30,9 @@ def scene_flow_estimator(level, input_channels):
     name = f"scene_flow_estimator_{level}"
     if level == 2:
         return keras.Model(inputs, [features, estimate], name=name)
-    up_flow = upconv(4, "upsample_estimate", activation=None)(estimate)
+    # Bilinear at initialisation, so that from the first step every level
+    # warps by the estimate of the level above rather than by a random mix of
+    # its four channels (the estimates are in full-resolution units: no scale).
+    up_flow = upconv(4, "upsample_estimate", activation=None, kernel_initializer=BilinearUpsampling())(estimate)
     up_feature = upconv(4, "upsample_features", activation=None)(features)
     return keras.Model(inputs, [estimate, up_flow, up_feature], name=name)

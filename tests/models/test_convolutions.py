@@ -1,0 +1,64 @@
+"""Initialisation of the convolution blocks: the cost volumes are visible from the first step.
+
+A defect found by the learning diagnosis: with the authors' gain-1 orthogonal
+kernels and cost volumes divided by K again, a fresh network's costs were
+1e-8 (level 6) to 2e-5 (level 2), 1,000 to 100,000 times smaller than the
+features concatenated beside them, and training never learned to match.
+"""
+
+import keras
+import numpy as np
+import pytest
+
+from pwoc3d_keras.constants import IMAGE_KEYS, PYRAMID_LEVELS
+from pwoc3d_keras.data.synthetic import SyntheticScenes
+from pwoc3d_keras.layers.preprocessing import resize_bilinear
+from pwoc3d_keras.models import PWOC3D, PWOC3DConfig
+from pwoc3d_keras.models.convolutions import BilinearUpsampling, upconv
+
+pytestmark = pytest.mark.multibackend
+
+
+def _rms(x):
+    return float(np.sqrt(np.mean(np.square(x, dtype=np.float64))))
+
+
+@pytest.mark.parametrize("variant", ["basic", "fpn"])
+def test_fresh_cost_volumes_are_on_the_scale_of_the_features(variant):
+    model = PWOC3D(PWOC3DConfig(variant=variant))
+    sample = SyntheticScenes(1, 128, 256, seed=3)[0]
+    images = {key: sample[key][None] for key in IMAGE_KEYS}
+    names = [
+        name
+        for level in PYRAMID_LEVELS
+        for name in (f"cost_volume_right_t0_{level}", f"cost_volume_left_t1_{level}", f"cost_volume_right_t1_{level}")
+    ]
+    volumes = [model.get_layer(name) for name in names]
+    probe = keras.Model(model.input, [v.output for v in volumes] + [v.input[0] for v in volumes])
+    outputs = [keras.ops.convert_to_numpy(x) for x in probe(images)]
+    for name, volume, features in zip(names, outputs[: len(names)], outputs[len(names):]):
+        ratio = _rms(volume) / _rms(features)
+        assert 0.05 < ratio < 20, f"{name}: cost volume rms / feature rms = {ratio:.2e}"
+
+
+def test_bilinear_upsampling_kernel_is_bilinear_interpolation():
+    """Inside the border (where 'same' zero padding differs from clamping) it is `resize_bilinear`."""
+    x = np.random.default_rng(0).normal(size=(2, 6, 8, 4)).astype(np.float32)
+    layer = upconv(4, "upsample", activation=None, kernel_initializer=BilinearUpsampling())
+    upsampled = keras.ops.convert_to_numpy(layer(x))
+    expected = keras.ops.convert_to_numpy(resize_bilinear(x, (12, 16)))
+    np.testing.assert_allclose(upsampled[:, 1:-1, 1:-1], expected[:, 1:-1, 1:-1], atol=1e-6)
+
+
+def test_fresh_estimates_upsample_bilinearly():
+    """Every level warps by the level above's estimate from the first step."""
+    model = PWOC3D(PWOC3DConfig(variant="basic"))
+    kernel = keras.ops.convert_to_numpy(
+        model.get_layer("scene_flow_estimator_4").get_layer("upsample_estimate").kernel
+    )
+    np.testing.assert_array_equal(kernel, keras.ops.convert_to_numpy(BilinearUpsampling()((4, 4, 4, 4))))
+
+
+def test_bilinear_upsampling_names_a_wrong_shape():
+    with pytest.raises(ValueError, match=r"\(4, 4, C, C\) kernel; got shape \(4, 4, 32, 4\)"):
+        BilinearUpsampling()((4, 4, 32, 4))
