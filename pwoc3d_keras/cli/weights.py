@@ -63,6 +63,7 @@ def run(args):
         if path.is_file():
             print(f"{entry.name}: cached at {path}")
             continue
-        print(f"{entry.name}: converting checkpoint {entry.stem} of {pretrained.download_url(entry)}")
+        print(f"{entry.name}: not cached; fetching and converting checkpoint {entry.stem} of "
+              f"{pretrained.download_url(entry)}")
         print(f"{entry.name}: converted to {pretrained.pretrained_weights(entry.name)}")
     return EXIT_OK
