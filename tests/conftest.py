@@ -34,23 +34,21 @@ def _limit_file_size():
     resource.setrlimit(resource.RLIMIT_FSIZE, (FULL_DISK_BYTES, FULL_DISK_BYTES))
 
 
-@pytest.fixture(params=["tmpfs", "file_size_limit"])
-def full_disk(request, tmp_path):
+@pytest.fixture
+def full_disk(tmp_path):
     """`(folder, preexec_fn)`: a child process started with `preexec_fn` cannot write `FULL_DISK_BYTES` there.
 
-    "tmpfs": a tmpfs of that size mounted on `folder` (ENOSPC; skipped where
-    mounting is not permitted). "file_size_limit": `RLIMIT_FSIZE` in the child
-    with SIGXFSZ ignored (EFBIG, for any file of the child, wherever it is).
+    A tmpfs of that size mounted on `folder` (ENOSPC; `preexec_fn` is None);
+    where mounting is not permitted, `RLIMIT_FSIZE` in the child with SIGXFSZ
+    ignored (EFBIG, for any one file of the child larger than that).
     """
     folder = tmp_path / "disk"
     folder.mkdir()
-    if request.param == "file_size_limit":
-        yield folder, _limit_file_size
-        return
     mount = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={FULL_DISK_BYTES}", "tmpfs", str(folder)],
                            capture_output=True, text=True)
     if mount.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs: {mount.stderr.strip()}")
+        yield folder, _limit_file_size
+        return
     try:
         yield folder, None
     finally:

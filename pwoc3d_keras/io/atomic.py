@@ -20,7 +20,6 @@ import pathlib
 import secrets
 import shutil
 import stat
-import sys
 
 from pwoc3d_keras.errors import PWOC3DError, StorageError
 
@@ -106,27 +105,6 @@ def storage_errors(path):
         raise StorageError(os.fspath(path), error) from error
 
 
-def _release_hdf5(path):
-    """Let HDF5 drop the files it still holds open at `path` after a failed write.
-
-    Keras leaves its HDF5 file open when a write fails. HDF5 then retries the
-    failed writes whenever its objects are freed, which fails again and makes
-    h5py crash the interpreter at exit (a segmentation fault). Pointing those
-    files' descriptors at /dev/null lets the pending writes succeed into
-    nothing, so the objects are freed cleanly; the temporary is deleted anyway.
-    """
-    h5py = sys.modules.get("h5py")
-    if h5py is None:
-        return
-    for file_id in h5py.h5f.get_obj_ids(types=h5py.h5f.OBJ_FILE):
-        with contextlib.suppress(Exception):
-            if os.path.abspath(os.fsdecode(file_id.name)) != path:
-                continue
-            null = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(null, file_id.get_vfd_handle())
-            os.close(null)
-
-
 def _sync(path):
     flags = (os.O_RDONLY | getattr(os, "O_DIRECTORY", 0)) if os.path.isdir(path) else os.O_RDONLY
     fd = os.open(path, flags)
@@ -173,7 +151,6 @@ def atomic_path(path, durable=False):
             yield tmp
             finish_temporary(tmp, path, durable)
     except BaseException:
-        _release_hdf5(tmp)
         _remove(tmp)
         raise
 

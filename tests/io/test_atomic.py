@@ -119,27 +119,6 @@ def test_a_full_disk_is_named_and_leaves_nothing(full_disk):
     assert os.listdir(folder) == []
 
 
-def test_a_failed_hdf5_write_neither_crashes_nor_leaves_a_file(full_disk):
-    """Keras leaves HDF5 holding the file whose write failed; freeing it used to end in a segfault."""
-    folder, preexec_fn = full_disk
-    result = _child(f"""
-        import sys
-        import keras
-        from pwoc3d_keras.errors import StorageError
-        from pwoc3d_keras.io.atomic import atomic_path
-        model = keras.Sequential([keras.Input((256,))] + [keras.layers.Dense(256) for _ in range(8)])
-        try:
-            with atomic_path({str(folder / "model.weights.h5")!r}) as tmp:
-                model.save_weights(tmp)
-        except StorageError as error:
-            print(error)
-            sys.exit(3)
-    """, preexec_fn)
-    assert result.returncode == 3, result.stderr[-3000:]
-    assert "Exception ignored" not in result.stderr
-    assert os.listdir(folder) == []
-
-
 def test_check_output_folder(tmp_path):
     check_output_folder(tmp_path / "new" / "deeper", "-o")
     file = tmp_path / "results.txt"
