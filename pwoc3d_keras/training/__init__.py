@@ -1,6 +1,6 @@
 """Training and evaluation of PWOC-3D: data pipeline, losses, metrics, presets and the fit driver."""
 
-from pwoc3d_keras.training.callbacks import BEST_MONITOR, BestWeights, TimeBudget, training_callbacks
+from pwoc3d_keras.training.callbacks import BEST_MONITOR, RunState, TimeBudget, training_callbacks
 from pwoc3d_keras.training.presets import PRESETS, TrainingPreset, get_preset
 from pwoc3d_keras.training.scoring import score
 from pwoc3d_keras.training.sources import dataset_split, preset_sources
@@ -10,7 +10,7 @@ from pwoc3d_keras.training.trainer import build_model, compile_for_preset, train
 __all__ = [
     "BEST_MONITOR",
     "PRESETS",
-    "BestWeights",
+    "RunState",
     "TimeBudget",
     "TrainingPreset",
     "build_model",

@@ -1,24 +1,30 @@
-"""Callbacks of the fit driver: a wall-clock budget, the best weights, and the full set.
+"""Callbacks of the fit driver: a wall-clock budget, the run's backup, log and best weights, and the full set.
 
 Layout of a run's output folder:
 
-    backup/               `keras.callbacks.BackupAndRestore`: weights, optimizer and
-                          epoch after every finished epoch; a rerun resumes from it
+    backup/               `RunState`: weights, optimizer, log and best after every
+                          finished epoch (`backup.py`); a rerun resumes from it
     best.weights.h5       the weights of the epoch with the lowest monitored value
     best.json             that epoch, the monitor and its value
-    training_log.csv      one row per epoch (appended across resumed runs)
+    training_log.csv      one row per epoch (kept across resumed runs)
     logs/                 TensorBoard (where the `tensorboard` package is installed)
 """
 
+import csv
 import importlib.util
 import json
+import logging
 import math
 import os
 import time
 
 import keras
 
-from pwoc3d_keras.io.atomic import atomic_open, atomic_path
+from pwoc3d_keras.errors import FormatError
+from pwoc3d_keras.io.atomic import atomic_copy, atomic_open
+from pwoc3d_keras.io.keras_weights import write_weights
+from pwoc3d_keras.models.loading import unreadable_weights
+from pwoc3d_keras.training import backup
 
 # The name Keras gives the validation SF outlier rate of the "scene_flow"
 # output: "val_" + output key + "_" + metric name.
@@ -26,6 +32,8 @@ BEST_MONITOR = "val_scene_flow_outliers_sf"
 BEST_WEIGHTS = "best.weights.h5"
 BEST_RECORD = "best.json"
 TRAINING_LOG = "training_log.csv"
+BACKUP_FOLDER = "backup"
+_logger = logging.getLogger(__name__)
 
 
 class TimeBudget(keras.callbacks.Callback):
@@ -56,48 +64,128 @@ class TimeBudget(keras.callbacks.Callback):
             self.model.stop_training = True
 
 
-class BestWeights(keras.callbacks.Callback):
-    """Saves the network's weights whenever `monitor` reaches a new minimum.
+class RunState(keras.callbacks.Callback):
+    """Backs the run up after every epoch and resumes it; keeps the log and the best weights in step.
 
-    Unlike `keras.callbacks.ModelCheckpoint`, the file is written atomically
-    and the best value so far is kept in `record_path` beside it, so that a run
-    resumed by `BackupAndRestore` does not overwrite a better earlier epoch.
-    The file holds the network's weights only (no optimizer state), as
-    `pwoc3d_keras.models.load_pwoc3d` reads them.
+    In place of Keras' `BackupAndRestore`, `CSVLogger` and `ModelCheckpoint`,
+    which rewrite their files in place (a kill or a full disk mid-write left
+    the run unresumable). At the end of epoch N (counted from 1) one backup
+    generation is committed (`backup.py`): the model and optimizer, the
+    network's weights if `monitor` reached a new minimum, and the training log
+    and best record so far. Only then are `training_log.csv`, `best.json` and
+    `best.weights.h5` rewritten from it, each atomically. A kill leaves them
+    at most one epoch behind the backup, never ahead of it, and the next run
+    rewrites them from the generation it resumes from, so that the three
+    always agree when training starts.
+
+    On train begin the newest generation whose checksums hold is loaded and
+    training continues at the epoch after it; a damaged generation is
+    reported (logged with its path) and the one before is tried. Raises
+    FormatError naming the damaged files, and what to delete, when none is
+    usable.
     """
 
-    def __init__(self, filepath, record_path, monitor=BEST_MONITOR):
+    def __init__(self, output_dir, monitor=BEST_MONITOR):
         super().__init__()
-        self.filepath = os.fspath(filepath)
-        self.record_path = os.fspath(record_path)
+        self.output_dir = os.fspath(output_dir)
+        self.backup_dir = os.path.join(self.output_dir, BACKUP_FOLDER)
         self.monitor = monitor
-        self.best = math.inf
+        self.generation = None
 
     def on_train_begin(self, logs=None):
-        if os.path.exists(self.record_path) and os.path.exists(self.filepath):
-            with open(self.record_path) as f:
-                record = json.load(f)
-            if record.get("monitor") == self.monitor:
-                self.best = float(record["value"])
+        self.generation = self._restore()
+        if self.generation is None:
+            return
+        self.model._initial_epoch = self.generation.epoch
+        if "log" not in self.generation.record:
+            self._adopt_keras_backup()
+        self._publish(best_changed=True)
+
+    def _restore(self):
+        problems = []
+        for generation in backup.committed_generations(self.backup_dir):
+            if not isinstance(generation, FormatError):
+                try:
+                    self._load(generation.path("state"))
+                    return generation
+                except FormatError as error:
+                    generation = error
+            problems.append(str(generation))
+            _logger.warning("backup: %s; trying the generation before it", generation)
+        if problems:
+            raise FormatError(
+                f"no usable backup in {self.backup_dir}: {'; '.join(problems)}. Delete {self.backup_dir} to "
+                f"train this run again from its first epoch (its training log and best weights then start over)"
+            )
+        return None
+
+    def _load(self, path):
+        with unreadable_weights(path, "backup of the training state"):
+            if self.model.optimizer is not None and not self.model.optimizer.built:
+                self.model.optimizer.build(self.model.trainable_variables)
+            self.model.load_weights(path)
+
+    def _adopt_keras_backup(self):
+        """Take the log and best of a run that Keras' `BackupAndRestore` backed up from its files."""
+        log, best = [], None
+        csv_path, record_path = os.path.join(self.output_dir, TRAINING_LOG), os.path.join(self.output_dir, BEST_RECORD)
+        if os.path.isfile(csv_path):
+            with open(csv_path, newline="") as f:
+                log = [{key: float(value) for key, value in row.items()} for row in csv.DictReader(f)]
+            log = [row for row in log if row["epoch"] < self.generation.epoch]
+        if os.path.isfile(record_path) and os.path.isfile(os.path.join(self.output_dir, BEST_WEIGHTS)):
+            with open(record_path) as f:
+                best = json.load(f)
+            best = best if best.get("monitor") == self.monitor else None
+        self.generation.record.update(log=log, best=best)
 
     def on_epoch_end(self, epoch, logs=None):
         logs = logs or {}
         if self.monitor not in logs:
-            raise KeyError(f"BestWeights monitors {self.monitor!r}, which the epoch's logs lack; they hold {sorted(logs)}")
+            raise KeyError(f"RunState monitors {self.monitor!r}, which the epoch's logs lack; they hold {sorted(logs)}")
         value = float(logs[self.monitor])
-        if not value < self.best:
-            return
-        self.best = value
-        with atomic_path(self.filepath) as tmp:
-            save_network_weights(self.model, tmp)
-        with atomic_open(self.record_path, "w") as f:
-            json.dump({"epoch": epoch + 1, "monitor": self.monitor, "value": value}, f, indent=2)
+        before = self.generation.record if self.generation is not None else {"log": [], "best": None}
+        best = before["best"]
+        improved = value < (best["value"] if best is not None else math.inf)
+        if improved:
+            best = {"epoch": epoch + 1, "monitor": self.monitor, "value": value}
+        writers = {"state": lambda path: write_weights(self.model, path)}
+        kept = {}
+        if improved:
+            writers["best"] = lambda path: save_network_weights(self.model, path)
+        elif self.generation is not None and "best" in self.generation.files:
+            name = self.generation.files["best"]
+            kept = {"files": {"best": name}, "sha256": {name: self.generation.record["sha256"][name]}}
+        row = {"epoch": epoch, **{key: float(value) for key, value in logs.items()}}
+        self.generation = backup.commit_generation(
+            self.backup_dir, epoch + 1, writers, {**kept, "log": before["log"] + [row], "best": best}
+        )
+        self._publish(best_changed=improved)
+
+    def _publish(self, best_changed):
+        """Rewrite the training log, and the best weights if `best_changed`, from the current generation."""
+        record = self.generation.record
+        write_training_log(os.path.join(self.output_dir, TRAINING_LOG), record["log"])
+        best_file = self.generation.path("best")
+        if best_changed and best_file is not None:
+            atomic_copy(best_file, os.path.join(self.output_dir, BEST_WEIGHTS))
+            with atomic_open(os.path.join(self.output_dir, BEST_RECORD), "w") as f:
+                json.dump(record["best"], f, indent=2)
+
+
+def write_training_log(path, rows):
+    """Write the epochs' logs `rows` (dicts with "epoch", from 0) as CSV, as Keras' `CSVLogger` lays it out."""
+    keys = sorted({key for row in rows for key in row} - {"epoch"})
+    with atomic_open(path, "w") as f:
+        writer = csv.DictWriter(f, fieldnames=["epoch", *keys], lineterminator="\n")
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({**row, "epoch": int(row["epoch"])})
 
 
 def save_network_weights(model, path):
     """Write `model`'s own weights (not its optimizer's) to the `.weights.h5` file `path`."""
-    weights = keras.Model(model.inputs, model.outputs, name=model.name)
-    weights.save_weights(path)
+    write_weights(keras.Model(model.inputs, model.outputs, name=model.name), path)
 
 
 def tensorboard_available():
@@ -116,13 +204,9 @@ def training_callbacks(output_dir, time_budget=None, monitor=BEST_MONITOR):
     Returns:
         A list of callbacks; a `TimeBudget`, when given, comes last.
     """
-    callbacks = [
-        # Kept after the run ends (delete_checkpoint=False) so that rerunning
-        # into the same folder continues a stopped or finished run.
-        keras.callbacks.BackupAndRestore(os.path.join(output_dir, "backup"), delete_checkpoint=False),
-        BestWeights(os.path.join(output_dir, BEST_WEIGHTS), os.path.join(output_dir, BEST_RECORD), monitor),
-        keras.callbacks.CSVLogger(os.path.join(output_dir, TRAINING_LOG), append=True),
-    ]
+    # The backup is kept after the run ends, so that rerunning into the same
+    # folder continues a stopped or finished run.
+    callbacks = [RunState(output_dir, monitor)]
     # Keras' TensorBoard callback writes through the `tensorboard` package,
     # which tensorflow-cpu does not pull in; without it the CSV log remains.
     if tensorboard_available():

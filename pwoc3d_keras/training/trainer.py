@@ -22,6 +22,7 @@ import keras
 
 from pwoc3d_keras.constants import SCENE_FLOW_KEY
 from pwoc3d_keras.errors import PWOC3DError
+from pwoc3d_keras.io.atomic import check_output_folder
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, load_pwoc3d
 from pwoc3d_keras.training.callbacks import TimeBudget, training_callbacks
 from pwoc3d_keras.training.losses import FineTuningLoss, multiscale_loss
@@ -160,7 +161,10 @@ def train(
 
     Raises:
         PWOC3DError: an unknown preset, variant or loss, a staged run of
-            another variant, or a fine-tuning preset without `weights`.
+            another variant, a fine-tuning preset without `weights`, or an
+            `output_dir` that is a file.
+        FormatError: `output_dir` holds a backup none of whose generations is usable.
+        StorageError: the disk refused a write (nothing finished is lost).
         FileNotFoundError: `data_root` or `weights` is missing.
     """
     overrides = {"epochs": epochs, "steps_per_epoch": steps_per_epoch, "batch_size": batch_size, "loss": loss}
@@ -179,6 +183,7 @@ def train(
         raise PWOC3DError(
             f"preset {recipe.name!r} fine-tunes the {recipe.pretrained!r} weights; pass them as weights (--weights)"
         )
+    check_output_folder(output_dir, "training output")
     train_source, val_source = preset_sources(recipe, data_root, seed)
     steps = recipe.steps_per_epoch or max(1, len(train_source) // recipe.batch_size)
     budget = TimeBudget(time_budget) if time_budget is not None else None
