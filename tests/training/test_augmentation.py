@@ -1,5 +1,6 @@
 """Tests of `pwoc3d_keras.training.augmentation` against NumPy re-computations."""
 
+import cv2
 import numpy as np
 import pytest
 import tensorflow as tf
@@ -168,6 +169,45 @@ def test_temporal_flip_swaps_time_and_clears_left_t0_maps():
         np.testing.assert_array_equal(out[b], sample[a])
     np.testing.assert_array_equal(out["object_map"], np.zeros((8, 6), np.float32))
     np.testing.assert_array_equal(out["occlusion"], np.zeros((8, 6, 3), np.float32))
+
+
+def _remap(image, x, y):
+    return cv2.remap(image, x.astype(np.float32), y.astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE)
+
+
+def _warp_errors(sample):
+    """Per-pixel mean abs error of right t, left t+1, right t+1 warped onto left t by the
+    sample's target, with the network's warps: (x - d0, y), (x + u, y + v), (x + u - d1, y + v)."""
+    height, width = sample["left_t0"].shape[:2]
+    y, x = np.mgrid[:height, :width].astype(np.float64)
+    u, v, d0, d1 = np.moveaxis(sample["scene_flow"], -1, 0)
+    warped = [
+        _remap(sample["right_t0"], x - d0, y),
+        _remap(sample["left_t1"], x + u, y + v),
+        _remap(sample["right_t1"], x + u - d1, y + v),
+    ]
+    return [np.abs(image - sample["left_t0"]).mean(axis=-1) for image in warped]
+
+
+def test_temporal_flip_targets_warp_the_reversed_images_onto_left_t0():
+    """On rendered scenes, the flipped sample's target warps as well as the forward one.
+
+    The forward targets are checked against the images in tests/data; the
+    renderer has no anti-aliasing, so ~15 % of the pixels (edges, occlusions)
+    miss by more than 0.03 either way.
+    """
+    from pwoc3d_keras.data.synthetic import SyntheticScenes
+
+    scenes = SyntheticScenes(2, 96, 160, seed=3, illumination_change=0.0)
+    for index in range(len(scenes)):
+        sample = scenes[index]
+        forward = _warp_errors(sample)
+        backward = _warp_errors(numpy(aug.temporal_flip(sample)))
+        for before, after in zip(forward, backward):
+            assert np.median(after) < 0.01
+            assert np.mean(after < 0.03) > 0.8
+            assert np.mean(after < 0.03) > np.mean(before < 0.03) - 0.03
 
 
 def test_temporal_flip_needs_backward_ground_truth():
