@@ -49,14 +49,41 @@ def test_fit_steps_lower_the_loss():
     assert losses[-1] < 0.8 * losses[0], losses
 
 
+def _training_state(model):
+    """(weights per layer, the optimizer's variables: iterations and Adam's moments) as NumPy arrays."""
+    # Names, not paths: a path starts with the optimizer's name, which differs between instances.
+    optimizer = [(v.name, keras.ops.convert_to_numpy(v)) for v in model.optimizer.variables]
+    return _layer_weights(model), optimizer
+
+
+def _assert_states_equal(actual, expected):
+    (actual_layers, actual_optimizer), (expected_layers, expected_optimizer) = actual, expected
+    assert sorted(actual_layers) == sorted(expected_layers)
+    _assert_layers_equal(actual_layers, expected_layers)
+    assert [name for name, _ in actual_optimizer] == [name for name, _ in expected_optimizer]
+    for (name, a), (_, b) in zip(actual_optimizer, expected_optimizer):
+        np.testing.assert_array_equal(a, b, err_msg=name)
+
+
 class _FailAfterEpoch(keras.callbacks.Callback):
+    """Crashes at the end of `epoch`, after the driver's callbacks backed it up; keeps the state backed up."""
+
     def __init__(self, epoch):
         super().__init__()
         self.epoch = epoch
+        self.state = None
 
     def on_epoch_end(self, epoch, logs=None):
         if epoch == self.epoch:
+            self.state = _training_state(self.model)
             raise RuntimeError("simulated crash")
+
+
+class _StateAtStart(keras.callbacks.Callback):
+    """The state a run starts training from: callbacks run after the driver's, so after its restore."""
+
+    def on_train_begin(self, logs=None):
+        self.state = _training_state(self.model)
 
 
 class _EpochRecorder(keras.callbacks.Callback):
@@ -75,13 +102,18 @@ def _log_epochs(output_dir):
 
 def test_interrupted_run_resumes_at_the_next_epoch(tmp_path):
     common = dict(preset=TINY, output_dir=str(tmp_path), variant="basic", verbose=0, run_eagerly=True)
+    crash = _FailAfterEpoch(1)
     with pytest.raises(RuntimeError, match="simulated crash"):
-        train(epochs=3, callbacks=[_FailAfterEpoch(1)], **common)
+        train(epochs=3, callbacks=[crash], **common)
     assert _log_epochs(tmp_path) == [0, 1]
     first = _layer_weights(build_model("basic", TINY.mean_pixel, tmp_path / run_callbacks.BEST_WEIGHTS))
+    # Two finished epochs of one step: the state the backup was written from.
+    assert dict(crash.state[1])["iteration"] == 2
 
-    recorder = _EpochRecorder()
-    model, history = train(epochs=3, callbacks=[recorder], **common)
+    recorder, start = _EpochRecorder(), _StateAtStart()
+    model, history = train(epochs=3, callbacks=[recorder, start], **common)
+    # The rerun builds a fresh model and optimizer: this state can only have come from the backup.
+    _assert_states_equal(start.state, crash.state)
     assert recorder.epochs == [2]
     assert _log_epochs(tmp_path) == [0, 1, 2]
     assert run_callbacks.BEST_MONITOR in history.history
