@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from pwoc3d_keras.cli import main
+from pwoc3d_keras.io.kitti_png import FLOW_OFFSET, FLOW_SCALE, read_kitti_disparity, read_kitti_flow
 from pwoc3d_keras.io.sfl import read_sfl
 from recipe import RECIPE
 
@@ -153,3 +154,56 @@ def test_console_script_on_four_files(tmp_path, sequence, checkpoint):
     assert completed.returncode == 0, completed.stderr
     assert _tree(tmp_path / "out") == ["000.sfl"]
     assert read_sfl(tmp_path / "out" / "000.sfl").shape == (64, 128, 4)
+
+
+# KITTI 2015's two commonest frame sizes; neither is a multiple of 64, and they differ.
+KITTI_SIZES = {"000000": (375, 1242), "000001": (370, 1224)}
+
+
+@pytest.fixture(scope="module")
+def small_model_file(tmp_path_factory):
+    """A randomly initialised PWOC-3D kept small (no feature pyramid, search radius 1), saved as `.keras`."""
+    from pwoc3d_keras.models import PWOC3D, PWOC3DConfig
+
+    path = tmp_path_factory.mktemp("small_model") / "basic.keras"
+    PWOC3D(PWOC3DConfig(variant="basic", search_range=1)).save(path)
+    return path
+
+
+def _smooth_image(rng, height, width):
+    """8-bit noise on a 16-pixel grid, upsampled bicubically: texture at every level of the pyramid."""
+    coarse = rng.random((height // 16 + 2, width // 16 + 2, 3), dtype=np.float32)
+    image = cv2.resize(coarse, (width, height), interpolation=cv2.INTER_CUBIC)
+    return np.clip(np.rint(image * 255), 0, 255).astype(np.uint8)
+
+
+def test_kitti_testing_folder_of_two_sizes_to_sfl_and_submission(tmp_path, small_model_file, capsys):
+    rng = np.random.default_rng(0)
+    testing = tmp_path / "kitti" / "testing"
+    for side in ("image_2", "image_3"):
+        (testing / side).mkdir(parents=True)
+        for frame, (height, width) in KITTI_SIZES.items():
+            for time in ("10", "11"):
+                cv2.imwrite(str(testing / side / f"{frame}_{time}.png"), _smooth_image(rng, height, width))
+    out, sub = tmp_path / "out", tmp_path / "sub"
+    argv = ["predict", str(small_model_file), str(testing), "-o", str(out), "--batch-size", "2",
+            "--kitti-submission", str(sub)]
+    assert main(argv) == 0
+    assert "wrote 2 samples" in capsys.readouterr().out
+    names = [f"{frame}_10" for frame in KITTI_SIZES]
+    # Two sizes make two batches of one at --batch-size 2; neither frame may be dropped.
+    assert _tree(out) == [f"{name}.sfl" for name in names]
+    assert _tree(sub) == [f"{d}/{n}.png" for d in ("disp_0", "disp_1", "flow") for n in names]
+    for name, size in zip(names, KITTI_SIZES.values()):
+        scene_flow = read_sfl(out / f"{name}.sfl")
+        assert scene_flow.shape == size + (4,)
+        for folder, channel in (("disp_0", 2), ("disp_1", 3)):
+            disparity, valid = read_kitti_disparity(sub / folder / f"{name}.png")
+            assert disparity.shape == size and valid.all(), folder
+            # Dense submission: a disparity <= 0 is stored as the smallest valid one, 1/256 px.
+            expected = np.clip(scene_flow[..., channel], 1 / 256, 65535 / 256)
+            np.testing.assert_allclose(disparity, expected, rtol=0, atol=0.5 / 256 + 1e-6, err_msg=folder)
+        flow, valid = read_kitti_flow(sub / "flow" / f"{name}.png")
+        assert flow.shape == size + (2,) and valid.all()
+        expected = np.clip(scene_flow[..., :2], -FLOW_OFFSET / FLOW_SCALE, (65535 - FLOW_OFFSET) / FLOW_SCALE)
+        np.testing.assert_allclose(flow, expected, rtol=0, atol=0.5 / FLOW_SCALE + 1e-6)
