@@ -48,6 +48,16 @@ def main(argv=None):
     except (PWOC3DError, FileNotFoundError, FileExistsError) as error:
         print(f"pwoc3d {args.command}: error: {error}", file=sys.stderr)
         return EXIT_USAGE
+    except OSError as error:
+        from pwoc3d_keras.errors import StorageError
+        from pwoc3d_keras.io.atomic import is_storage_error
+
+        if not is_storage_error(error):
+            raise
+        # A full disk, a file-size limit, no permission, a read-only file system.
+        named = error if isinstance(error, StorageError) else f"{error.filename}: {os.strerror(error.errno)}"
+        print(f"pwoc3d {args.command}: error: {named}", file=sys.stderr)
+        return EXIT_FAILURE
     except KeyboardInterrupt:
         print(f"pwoc3d {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -28,17 +28,21 @@ def add_parser(subparsers):
 
 def run(args):
     from pwoc3d_keras.errors import PWOC3DError
-    from pwoc3d_keras.io.atomic import atomic_path
+    from pwoc3d_keras.io.atomic import atomic_path, check_output_folder
+    from pwoc3d_keras.io.keras_weights import write_weights
     from pwoc3d_keras.models import load_pwoc3d
 
     if not args.output.endswith((".weights.h5", ".keras")):
         raise PWOC3DError(f"output must end in .weights.h5 or .keras, got {args.output}")
     if os.path.exists(args.output) and not args.overwrite:
         raise FileExistsError(f"{args.output} exists; pass --overwrite to replace it")
+    if os.path.isdir(args.output):
+        raise PWOC3DError(f"-o {args.output} is a folder; the output is a single file")
+    check_output_folder(os.path.dirname(os.path.abspath(args.output)), "the folder of -o")
     model = load_pwoc3d(args.checkpoint)
     with atomic_path(args.output) as tmp:
         if args.output.endswith(".weights.h5"):
-            model.save_weights(tmp)
+            write_weights(model, tmp)
         else:
             model.save(tmp)
     trainable = sum(int(np.prod(w.shape)) for w in model.trainable_weights)

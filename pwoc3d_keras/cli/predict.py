@@ -82,10 +82,14 @@ def run(args):
         size_batches,
         write_outputs,
     )
+    from pwoc3d_keras.io.atomic import check_output_folder
     from pwoc3d_keras.models import load_pwoc3d
 
     if args.batch_size < 1:
         raise PWOC3DError(f"--batch-size must be at least 1, got {args.batch_size}")
+    check_output_folder(args.output, "-o")
+    if args.kitti_submission:
+        check_output_folder(args.kitti_submission, "--kitti-submission")
     options = OutputOptions(args.output, args.kitti_submission, args.visualize, _calibration(args))
     samples = discover_samples(args.inputs)
     sizes = check_samples(samples)

@@ -54,10 +54,12 @@ def add_parser(subparsers):
 def run(args):
     from pwoc3d_keras.errors import PWOC3DError
     from pwoc3d_keras.inference.outputs import picture_keys
+    from pwoc3d_keras.io.atomic import check_output_folder
     from pwoc3d_keras.visualization.figures import mosaic
     from pwoc3d_keras.visualization.saving import write_png
 
     jobs = _jobs(args)
+    check_output_folder(args.output, "-o")
     for flag, value in (("--max-flow", args.max_flow), ("--max-disparity", args.max_disparity)):
         if value is not None and not value > 0:
             raise PWOC3DError(f"{flag} must be positive, got {value}")

@@ -9,7 +9,7 @@ from pwoc3d_keras.export.onnx import DEFAULT_OPSET
 from pwoc3d_keras.export.paths import atomic_directory, check_output
 from pwoc3d_keras.export.tensorflow_process import export_in_tensorflow
 from pwoc3d_keras.export.writers import FORMATS, GRAPH_FORMATS, write_export
-from pwoc3d_keras.io.atomic import atomic_path
+from pwoc3d_keras.io.atomic import atomic_path, check_output_folder
 from pwoc3d_keras.models import load_pwoc3d
 
 
@@ -43,6 +43,7 @@ def export_pwoc3d(source, output, format="saved_model", overwrite=False,
     output = os.fspath(output)
     _check_request(output, format)
     check_output(output, overwrite, folder=format == "saved_model")
+    check_output_folder(os.path.dirname(os.path.abspath(output)), "the folder of the output")
     progress = keras.utils.Progbar(2, verbose=int(verbose), unit_name="step")
     model = source if isinstance(source, keras.Model) else load_pwoc3d(source)
     progress.update(1)

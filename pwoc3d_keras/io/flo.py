@@ -21,6 +21,8 @@ from pwoc3d_keras.io.atomic import atomic_open
 
 TAG = b"PIEH"
 _HEADER = struct.Struct("<4sii")
+# The "PIEH" files of this package, by channel count: same header, different data lengths.
+_KINDS = {2: ".flo (u, v)", 4: ".sfl (u, v, d0, d1)"}
 
 
 def read_tagged(path, channels):
@@ -41,6 +43,9 @@ def read_tagged(path, channels):
         raise FormatError(f"{path}: bad size width={width} height={height}")
     expected = width * height * channels * 4
     got = len(raw) - _HEADER.size
+    other = got // (width * height * 4)
+    if got != expected and got == width * height * other * 4 and other in _KINDS and channels in _KINDS:
+        raise FormatError(f"{path}: holds {other} channels, a {_KINDS[other]}, not a {_KINDS[channels]}")
     if got != expected:
         kind = "truncated" if got < expected else "trailing bytes"
         raise FormatError(

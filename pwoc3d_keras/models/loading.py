@@ -1,11 +1,12 @@
 """Build a PWOC-3D model from any weights file our users have."""
 
+import contextlib
 import os
 
 import h5py
 import keras
 
-from pwoc3d_keras.errors import CheckpointError
+from pwoc3d_keras.errors import CheckpointError, FormatError, PWOC3DError
 from pwoc3d_keras.models.checkpoint import (
     assign_checkpoint,
     checkpoint_variant,
@@ -33,6 +34,29 @@ def _count_arrays(path):
     with h5py.File(path, "r") as f:
         f.visititems(visit)
     return count
+
+
+@contextlib.contextmanager
+def unreadable_weights(path, kind):
+    """Re-raise what the HDF5, zip and Keras readers raise on a damaged or foreign `kind` file as FormatError.
+
+    A truncated, bit-flipped or foreign file surfaces as h5py's OSError
+    without an errno, zipfile's BadZipFile, or whatever a Keras loader trips
+    over (ValueError, TypeError, AttributeError, KeyError); the error names
+    `path` and the reader's reason. OSErrors with an errno (no permission, an
+    I/O error) are the storage's, not the file's, and pass unchanged.
+    """
+    try:
+        yield
+    except (PWOC3DError, FileNotFoundError):
+        raise
+    except OSError as error:
+        if error.errno is not None:
+            raise
+        raise FormatError(f"{path} is not a readable {kind}: {error}; it is truncated, damaged or of "
+                          f"another format") from error
+    except Exception as error:  # noqa: BLE001 - the loaders' failures have no common type
+        raise FormatError(f"{path} is not a readable {kind}: {type(error).__name__}: {error}") from error
 
 
 def _model_for_weights(path):
@@ -78,12 +102,22 @@ def load_pwoc3d(path, config=None):
     if path.endswith(".keras"):
         if not os.path.isfile(path):
             raise FileNotFoundError(f"model file not found: {path}")
-        return keras.saving.load_model(path)
+        # Keras reports a file that is no zip archive as "File not found".
+        if not zipfile.is_zipfile(path):
+            raise FormatError(f"{path} is not a readable Keras model (.keras): not a zip archive; it is "
+                              f"truncated, damaged or of another format")
+        with unreadable_weights(path, "Keras model (.keras)"):
+            model = keras.saving.load_model(path)
+        if not isinstance(model, PWOC3D):
+            raise CheckpointError(f"{path} holds a Keras model {model.name!r} ({type(model).__name__}, "
+                                  f"{len(model.layers)} layers), not PWOC-3D")
+        return model
     if path.endswith(".weights.h5"):
         if not os.path.isfile(path):
             raise FileNotFoundError(f"weights file not found: {path}")
-        model = PWOC3D(config) if config is not None else _model_for_weights(path)
-        model.load_weights(path)
+        with unreadable_weights(path, "Keras weights file (.weights.h5)"):
+            model = PWOC3D(config) if config is not None else _model_for_weights(path)
+            model.load_weights(path)
         return model
     prefix = resolve_checkpoint(path)
     if not os.path.exists(prefix + ".index"):

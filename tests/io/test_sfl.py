@@ -36,10 +36,17 @@ def test_write_matches_hand_built_bytes(tmp_path):
     assert path.read_bytes() == _sfl_bytes(3, 2, scene_flow.ravel().tolist())
 
 
-def test_flo_file_is_rejected_as_truncated(tmp_path):
+def test_flo_file_is_rejected_as_a_flo(tmp_path):
     path = tmp_path / "two_channels.sfl"
     path.write_bytes(_sfl_bytes(2, 2, [0.0] * 8))
-    with pytest.raises(FormatError, match=r"two_channels\.sfl.*expected 64.*got 32"):
+    with pytest.raises(FormatError, match=r"two_channels\.sfl: holds 2 channels, a \.flo \(u, v\), not a \.sfl"):
+        read_sfl(path)
+
+
+def test_a_short_file_is_still_truncated(tmp_path):
+    path = tmp_path / "short.sfl"
+    path.write_bytes(_sfl_bytes(2, 2, [0.0] * 10))
+    with pytest.raises(FormatError, match=r"short\.sfl: truncated: expected 64.*got 40"):
         read_sfl(path)
 
 

@@ -124,6 +124,18 @@ def test_checkpoint_of_another_network_is_refused(tmp_path):
         load_pwoc3d(prefix)
 
 
+def test_the_refusal_of_a_foreign_checkpoint_is_a_summary(tmp_path):
+    """It used to list all 133 missing keys in one 13 KB line."""
+    arrays = {f"resnet/block{i}/kernel/.ATTRIBUTES/VARIABLE_VALUE": np.zeros((1, 1), np.float32) for i in range(40)}
+    with pytest.raises(CheckpointError) as error:
+        load_pwoc3d(write_checkpoint(str(tmp_path / "resnet"), arrays))
+    message = str(error.value)
+    assert "(133 missing, 40 unexpected, 0 mis-shaped)" in message
+    assert message.count("and 130 more") == 1 and message.count("and 37 more") == 1
+    assert message.endswith("the checkpoint holds 40 arrays, under resnet/ (40)")
+    assert len(message) < 1000
+
+
 def test_missing_and_unreadable_checkpoints(tmp_path):
     with pytest.raises(FileNotFoundError, match="nope"):
         load_pwoc3d(tmp_path / "nope")
