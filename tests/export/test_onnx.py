@@ -1,4 +1,4 @@
-"""ONNX export: onnxruntime reproduces the Keras model at two sizes."""
+"""ONNX export: onnxruntime reproduces the Keras model at three sizes, one a multiple of neither 64 nor 2."""
 
 import keras
 import numpy as np
@@ -10,7 +10,7 @@ from pwoc3d_keras.export import export_pwoc3d
 from pwoc3d_keras.models import load_pwoc3d
 from export_checks import assert_close, random_images
 
-CASES = [(1, 64, 128), (2, 128, 192)]
+CASES = [(1, 64, 128), (2, 128, 192), (1, 200, 333)]
 
 
 @pytest.fixture(scope="module")

@@ -21,9 +21,11 @@ from export_checks import assert_close, random_images
 
 pytestmark = pytest.mark.multibackend
 
-# Two sizes and two batch sizes; 64x128 is already a multiple of 64, 128x192 too
-# but with a different aspect, so the graph cannot have kept one size.
-CASES = [(1, 64, 128), (2, 64, 128), (1, 128, 192)]
+# Three sizes and two batch sizes; 64x128 is already a multiple of 64, 128x192 too
+# but with a different aspect, so the graph cannot have kept one size; 200x333
+# is not, so the graph must round the dynamic size to 192x320 and resample to
+# it and back as Keras does.
+CASES = [(1, 64, 128), (2, 64, 128), (1, 128, 192), (1, 200, 333)]
 
 # Runs in a fresh interpreter: TensorFlow only, and proves it by sys.modules.
 _SERVE = textwrap.dedent("""
