@@ -43,20 +43,11 @@ def _start_up_lines_dropped():
                 )
 
 
-class _TensorFlowImport(importlib.abc.MetaPathFinder, importlib.abc.Loader):
-    """Finds `tensorflow` with the other finders and runs its import inside the capture."""
+class _QuietLoader(importlib.abc.Loader):
+    """Runs TensorFlow's own loader inside the capture, then leaves the import system as it was."""
 
-    def __init__(self):
-        self._loader = None
-
-    def find_spec(self, fullname, path=None, target=None):
-        if fullname != "tensorflow":
-            return None
-        sys.meta_path.remove(self)
-        spec = importlib.util.find_spec(fullname)
-        if spec is not None:
-            self._loader, spec.loader = spec.loader, self
-        return spec
+    def __init__(self, loader, finder):
+        self._loader, self._finder = loader, finder
 
     def create_module(self, spec):
         return self._loader.create_module(spec)
@@ -64,13 +55,38 @@ class _TensorFlowImport(importlib.abc.MetaPathFinder, importlib.abc.Loader):
     def exec_module(self, module):
         # TensorFlow sees its own loader, as in a plain import.
         module.__spec__.loader = module.__loader__ = self._loader
+        with contextlib.suppress(ValueError):
+            sys.meta_path.remove(self._finder)
         with _start_up_lines_dropped():
             self._loader.exec_module(module)
+
+
+class _TensorFlowFinder(importlib.abc.MetaPathFinder):
+    """Finds `tensorflow` with the other finders and wraps its loader.
+
+    It stays installed until TensorFlow is imported: Keras and PyTorch probe
+    for it with `importlib.util.find_spec` long before (or without) importing it.
+    """
+
+    def __init__(self):
+        self._finding = False
+
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname != "tensorflow" or self._finding:
+            return None
+        self._finding = True
+        try:
+            spec = importlib.util.find_spec(fullname)
+        finally:
+            self._finding = False
+        if spec is not None and spec.loader is not None:
+            spec.loader = _QuietLoader(spec.loader, self)
+        return spec
 
 
 def hide_start_up_lines():
     """Drop TensorFlow's start-up lines from stderr when it is imported later in this process."""
     if "tensorflow" not in sys.modules and not any(
-        isinstance(finder, _TensorFlowImport) for finder in sys.meta_path
+        isinstance(finder, _TensorFlowFinder) for finder in sys.meta_path
     ):
-        sys.meta_path.insert(0, _TensorFlowImport())
+        sys.meta_path.insert(0, _TensorFlowFinder())
