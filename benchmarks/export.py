@@ -8,38 +8,28 @@ Keras runs as each backend compiles it: a `tf.function` for TensorFlow,
 `jax.jit` of the stateless call for JAX, eager `inference_mode` for PyTorch.
 
 Usage: python benchmarks/export.py [--runs 5] [--weights CHECKPOINT_OR_FILE]
-The weights default to the fixture checkpoint (a random full model) when
-../shared/fixtures is present, else a randomly initialised full model.
+The weights default to a randomly initialised full model; the frame is a
+quadruple rendered by the built-in synthetic scenes.
 """
 
 import argparse
 import json
 import os
-import pathlib
 import subprocess
 import sys
 import tempfile
 import time
 
-HERE = pathlib.Path(__file__).resolve().parent
-FIXTURES = HERE.parent.parent / "shared" / "fixtures"
-CHECKPOINT = FIXTURES / "official" / "checkpoint" / "pwoc3d-random"
 IMAGE_NAMES = ("left_t0", "right_t0", "left_t1", "right_t1")
 HEIGHT, WIDTH = 375, 1242
 
 
 def _images():
-    """The KITTI sample frame if present, else random images; NumPy, batch 1."""
-    import numpy as np
+    """One synthetic quadruple of the KITTI size, batch 1 (NumPy)."""
+    from pwoc3d_keras.data.synthetic import SyntheticScenes
 
-    folder = FIXTURES / "kitti_sample"
-    if folder.is_dir():
-        from pwoc3d_keras.io.images import read_image
-
-        stems = ("il1", "ir1", "il2", "ir2")
-        return {name: read_image(folder / f"{stem}.png")[None] for name, stem in zip(IMAGE_NAMES, stems)}
-    rng = np.random.default_rng(0)
-    return {name: rng.random((1, HEIGHT, WIDTH, 3), dtype=np.float32) for name in IMAGE_NAMES}
+    sample = SyntheticScenes(1, HEIGHT, WIDTH)[0]
+    return {name: sample[name][None] for name in IMAGE_NAMES}
 
 
 def _keras_forward(weights):
@@ -128,8 +118,6 @@ def _export(weights, folder):
 
 
 def _default_weights(folder):
-    if CHECKPOINT.with_suffix(".index").exists():
-        return str(CHECKPOINT)
     os.environ["KERAS_BACKEND"] = "tensorflow"
     from pwoc3d_keras.models import PWOC3D
 
@@ -142,7 +130,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=int, default=5, help="timed frames per row after one warm-up (default 5)")
     parser.add_argument("--weights", default=None,
-                        help="anything load_pwoc3d reads (default: the fixture checkpoint, else random init)")
+                        help="anything load_pwoc3d reads (default: random init)")
     parser.add_argument("--measure", nargs=2, metavar=("KIND", "TARGET"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.measure:

@@ -1,4 +1,4 @@
-"""Inference speed of PWOC-3D on a 375x1242 KITTI frame, per Keras backend.
+"""Inference speed of PWOC-3D on a 375x1242 (KITTI-size) frame, per Keras backend.
 
 For each backend (in its own process, since Keras fixes its backend at import)
 this prints the median seconds per frame (batch 1, float32, after warm-up,
@@ -12,6 +12,10 @@ FLOPs per multiply-add of every convolution and transposed convolution
 (useful work only: a transposed convolution counts its input pixels times
 its kernel), which is what dominates the network.
 
+The frame is a quadruple rendered by the built-in synthetic scenes; the
+weights are a random initialisation unless --weights names a file (the
+network's cost does not depend on the weights' values).
+
 Usage: python benchmarks/inference.py [--runs 10] [--backends tensorflow jax torch]
        [--weights CHECKPOINT] [--variant full]
 """
@@ -19,29 +23,20 @@ Usage: python benchmarks/inference.py [--runs 10] [--backends tensorflow jax tor
 import argparse
 import json
 import os
-import pathlib
 import subprocess
 import sys
 import time
 
-HERE = pathlib.Path(__file__).resolve().parent
-FIXTURES = HERE.parent.parent / "shared" / "fixtures"
 HEIGHT, WIDTH = 375, 1242
 
 
 def _images():
-    import numpy as np
-
+    """One synthetic quadruple of the KITTI size, batch 1 (NumPy)."""
     from pwoc3d_keras.constants import IMAGE_KEYS
+    from pwoc3d_keras.data.synthetic import SyntheticScenes
 
-    stems = ("il1", "ir1", "il2", "ir2")
-    folder = FIXTURES / "kitti_sample"
-    if folder.is_dir():
-        from pwoc3d_keras.io.images import read_image
-
-        return {key: read_image(folder / f"{stem}.png")[None] for key, stem in zip(IMAGE_KEYS, stems)}
-    rng = np.random.default_rng(0)
-    return {key: rng.random((1, HEIGHT, WIDTH, 3), dtype=np.float32) for key in IMAGE_KEYS}
+    sample = SyntheticScenes(1, HEIGHT, WIDTH)[0]
+    return {key: sample[key][None] for key in IMAGE_KEYS}
 
 
 def _model(weights, variant):
