@@ -94,11 +94,13 @@ def is_storage_error(error):
 
 @contextlib.contextmanager
 def storage_errors(path):
-    """Re-raise a storage `OSError` of the body as `StorageError` naming `path`."""
+    """Re-raise a storage `OSError` of the body as `StorageError` naming `path`.
+
+    A `StorageError` from within is renamed too: the outermost name is the
+    one the user gave, the inner ones are temporaries.
+    """
     try:
         yield
-    except StorageError:
-        raise
     except OSError as error:
         if not is_storage_error(error):
             raise
