@@ -6,9 +6,10 @@ a `-noocc` checkpoint without the occlusion estimators) in a folder layout
 they do not document, and no checksum. So:
 
 - the zip is downloaded (`keras.utils.get_file`) into a fresh temporary
-  folder inside the cache, never onto its final name: Keras writes straight
-  to its target and, with no hash to check, would take a file left by a
-  killed process for a cached one;
+  folder inside the cache (`io.atomic.make_temporary`, swept once its
+  process is dead), never onto its final name: Keras writes straight to its
+  target and, with no hash to check, would take a file left by a killed
+  process for a cached one;
 - it must pass `zipfile`'s CRC check, hold `<stem>.index` somewhere, and
   that checkpoint must pass the converter's key check (every key of the
   variant, each of the right shape) — the integrity check we have;
@@ -25,13 +26,13 @@ import dataclasses
 import os
 import pathlib
 import shutil
-import tempfile
 import zipfile
 
 import keras
 
 from pwoc3d_keras.errors import CheckpointError, DownloadError, PWOC3DError
-from pwoc3d_keras.io.atomic import atomic_path
+from pwoc3d_keras.io.atomic import atomic_path, make_temporary
+from pwoc3d_keras.io.keras_weights import write_weights
 from pwoc3d_keras.models.checkpoint import assign_checkpoint, read_checkpoint
 from pwoc3d_keras.models.config import PWOC3DConfig
 from pwoc3d_keras.models.pwoc3d import PWOC3D
@@ -131,14 +132,13 @@ def pretrained_weights(name):
     if target.is_file():
         return target
     folder = cache_folder()
-    folder.mkdir(parents=True, exist_ok=True)
-    work = pathlib.Path(tempfile.mkdtemp(prefix=".download-", dir=folder))
+    work = pathlib.Path(make_temporary(folder, directory=True))
     try:
         cached_zip = folder / entry.archive
         archive = cached_zip if cached_zip.is_file() else _download(entry, work)
         model = _convert(entry, archive, work)
         with atomic_path(target) as tmp:
-            model.save_weights(tmp)
+            write_weights(model, tmp)
         if archive != cached_zip:
             os.replace(archive, cached_zip)
     finally:
