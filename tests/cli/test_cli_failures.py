@@ -56,7 +56,7 @@ def images(tmp_path):
 
 def _foreign_keras(folder):
     path = folder / "classifier.keras"
-    keras.Sequential([keras.layers.Dense(3)]).save(path)
+    keras.Sequential([keras.layers.Dense(3)], name="classifier").save(path)
     return path
 
 
@@ -77,7 +77,7 @@ def test_a_keras_model_of_another_network_exits_2(tmp_path, capsys, images):
     assert main(["predict", str(path), *images, "-o", str(tmp_path / "out")]) == 2
     assert main(["evaluate", str(path), "--dataset", "synthetic", "--limit", "1"]) == 2
     err = capsys.readouterr().err
-    assert err.count(f"{path} holds a Keras model 'sequential' (Sequential, 1 layers), not PWOC-3D") == 2
+    assert err.count(f"{path} holds a Keras model 'classifier' (Sequential, 1 layers), not PWOC-3D") == 2
 
 
 def test_an_output_that_is_a_file_exits_2_before_the_model_is_read(tmp_path, capsys, weights, images):
