@@ -1,5 +1,8 @@
 """Write PWOC-3D as a TensorFlow SavedModel for TF Serving."""
 
+import errno
+import os
+
 import keras
 
 from pwoc3d_keras.export.serving import (
@@ -21,6 +24,7 @@ def write_saved_model(model, path):
     `tf.saved_model.load(path).signatures["serving_default"](**images)` needs
     neither Keras nor this package. Needs the TensorFlow backend; our layers
     compute sizes with tensor ops, so one trace serves every image size.
+    Raises OSError (ENOSPC) when the disk is full.
     """
     import tensorflow as tf
 
@@ -34,4 +38,11 @@ def write_saved_model(model, path):
         return serving_outputs(model, images)
 
     archive.add_endpoint(SIGNATURE, serve)
-    archive.write_out(path, verbose=False)
+    try:
+        archive.write_out(path, verbose=False)
+    except tf.errors.ResourceExhaustedError as error:
+        # TensorFlow's file writers report a full disk with their own error
+        # type, without an errno: made an OSError, it is a StorageError.
+        if os.strerror(errno.ENOSPC) not in str(error):
+            raise
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), path) from error
