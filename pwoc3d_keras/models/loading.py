@@ -2,6 +2,7 @@
 
 import contextlib
 import os
+import zipfile
 
 import h5py
 import keras
