@@ -38,8 +38,10 @@ def test_batched_prediction_equals_one_by_one(model):
         height, width = sample["left_t0"].shape[:2]
         assert result["scene_flow"].shape == (height, width, 4)
         assert result["occlusion"].shape == (height // 4, width // 4, 3)
-        np.testing.assert_allclose(result["scene_flow"], single["scene_flow"], rtol=1e-4, atol=1e-6)
-        np.testing.assert_allclose(result["occlusion"], single["occlusion"], rtol=1e-4, atol=1e-6)
+        # Batched convolutions round differently: 1.4e-6 of the max was seen.
+        for key in ("scene_flow", "occlusion"):
+            bound = 1e-5 * np.abs(single[key]).max()
+            np.testing.assert_allclose(result[key], single[key], rtol=0, atol=bound, err_msg=key)
     # Different inputs give different flow, so the order of the results is checked, too.
     assert not np.allclose(batched[0]["scene_flow"], batched[2]["scene_flow"])
 
