@@ -118,6 +118,11 @@ def format_table(results_by_method):
     rows = [["method", *(header for _, header in columns)]]
     for method, results in results_by_method.items():
         rows.append([method, *(_cell(results.get(key)) for key, _ in columns)])
+    return text_table(rows)
+
+
+def text_table(rows):
+    """Rows of strings (the first one the header) as aligned text: names left, figures right."""
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     lines = [
         "  ".join([row[0].ljust(widths[0]), *(cell.rjust(w) for cell, w in zip(row[1:], widths[1:]))])
