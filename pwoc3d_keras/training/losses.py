@@ -109,12 +109,13 @@ class MultiScaleLevelLoss(keras.losses.Loss):
         return {**super().get_config(), "pixel_reduction": self.pixel_reduction}
 
 
-def multiscale_loss(variant="authors"):
+def multiscale_loss(variant="authors", weights=None):
     """Losses and weights of the multi-scale pretraining, keyed by `MULTISCALE_KEYS`.
 
     The total is sum over levels l of weight_l * MultiScaleLevelLoss_l:
     "authors": weights (1, 1, 1, 2, 4) for levels 6, 5, 4, 3, refined 2, mean over pixels;
     "paper": weights (0.005, 0.01, 0.02, 0.08, 0.32), sum over pixels.
+    `weights`, five numbers for levels 6..2, replace the variant's.
 
     Returns:
         (losses, loss_weights): two dicts for `model.compile(loss=..., loss_weights=...)`.
@@ -124,7 +125,10 @@ def multiscale_loss(variant="authors"):
         raise ValueError(
             f"unknown multi-scale loss variant {variant!r}; choose one of {tuple(MULTISCALE_VARIANTS)}"
         )
-    weights, pixel_reduction = MULTISCALE_VARIANTS[variant]
+    variant_weights, pixel_reduction = MULTISCALE_VARIANTS[variant]
+    weights = variant_weights if weights is None else tuple(float(w) for w in weights)
+    if len(weights) != len(MULTISCALE_KEYS):
+        raise ValueError(f"give {len(MULTISCALE_KEYS)} loss weights, one per level 6..2; got {weights}")
     losses = {key: MultiScaleLevelLoss(pixel_reduction, name=f"{key}_loss") for key in MULTISCALE_KEYS}
     return losses, dict(zip(MULTISCALE_KEYS, weights))
 

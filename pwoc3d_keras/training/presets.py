@@ -18,6 +18,11 @@ DATASETS = ("synthetic", "flyingthings3d", "kitti")
 # "authors" and "paper" are the multi-scale variants of `losses.multiscale_loss`;
 # "fine_tuning" is `losses.FineTuningLoss` on the "scene_flow" output.
 LOSSES = ("authors", "paper", "fine_tuning")
+OPTIMIZERS = ("adam", "adamw")
+# "piecewise": constant rates changing at the boundary epochs (the authors').
+# "warmup_cosine": from 0 linearly up to learning_rates[0] until the one boundary
+# epoch, then along a half cosine down to learning_rates[1] at the last epoch.
+SCHEDULES = ("piecewise", "warmup_cosine")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,9 +37,17 @@ class TrainingPreset:
         crop_size: (height, width) of the random training crops, multiples of 64, or None.
         epochs: epochs of the full recipe.
         steps_per_epoch: steps per epoch; None for one pass over the training split.
-        learning_rates: Adam's rates, one more than `boundary_epochs`.
-        boundary_epochs: the epochs at whose start the next rate takes over.
+        learning_rates: the optimizer's rates, one more than `boundary_epochs`;
+            with the "warmup_cosine" schedule, (peak, final).
+        boundary_epochs: the epochs at whose start the next rate takes over;
+            with "warmup_cosine", the one epoch at which the warm-up ends.
         loss: one of `LOSSES`.
+        loss_weights: weights of levels 6, 5, 4, 3 and refined 2 replacing the
+            multi-scale loss's own, or None.
+        schedule: one of `SCHEDULES`.
+        optimizer: one of `OPTIMIZERS`; "adamw" decays the weights by
+            `weight_decay` times the rate at every step (decoupled).
+        clipnorm: the global gradient norm above which gradients are scaled down, or None.
         augment, vertical_flip, temporal_flip: the pipeline's augmentation switches.
         mean_pixel: RGB mean the network subtracts.
         validation_regions: outlier regions of the validation metrics ("all", "bg", "fg").
@@ -64,6 +77,11 @@ class TrainingPreset:
     frame_size: tuple | None = None
     synthetic_size: tuple | None = None
     time_budget_minutes: float | None = None
+    loss_weights: tuple | None = None
+    schedule: str = "piecewise"
+    optimizer: str = "adam"
+    weight_decay: float = 0.0
+    clipnorm: float | None = None
 
     def __post_init__(self):
         if self.dataset not in DATASETS:
@@ -75,6 +93,26 @@ class TrainingPreset:
                 f"preset {self.name!r}: {len(self.learning_rates)} learning rates need "
                 f"{len(self.learning_rates) - 1} boundary epochs, got {self.boundary_epochs}"
             )
+        for field, choices in (("schedule", SCHEDULES), ("optimizer", OPTIMIZERS)):
+            value = getattr(self, field)
+            if value not in choices:
+                raise PWOC3DError(f"preset {self.name!r}: unknown {field} {value!r}; choose one of {choices}")
+        if self.schedule == "warmup_cosine" and not (
+            len(self.boundary_epochs) == 1 and 0 <= self.boundary_epochs[0] < self.epochs
+        ):
+            raise PWOC3DError(
+                f"preset {self.name!r}: the warmup_cosine schedule needs (peak, final) rates and one warm-up "
+                f"epoch before the last ({self.epochs}); got {self.learning_rates} and {self.boundary_epochs}"
+            )
+        if self.weight_decay and self.optimizer != "adamw":
+            raise PWOC3DError(f"preset {self.name!r}: weight_decay needs the 'adamw' optimizer, got {self.optimizer!r}")
+        if self.loss_weights is not None and (self.loss == "fine_tuning" or len(self.loss_weights) != 5):
+            raise PWOC3DError(
+                f"preset {self.name!r}: loss_weights are the 5 weights of a multi-scale loss (levels 6..2); "
+                f"got {self.loss_weights} with loss {self.loss!r}"
+            )
+        if self.clipnorm is not None and self.clipnorm <= 0:
+            raise PWOC3DError(f"preset {self.name!r}: clipnorm must be > 0 or None, got {self.clipnorm}")
         if list(self.boundary_epochs) != sorted(self.boundary_epochs):
             raise PWOC3DError(f"preset {self.name!r}: boundary_epochs {self.boundary_epochs} must increase")
         for field in ("batch_size", "epochs"):
@@ -84,13 +122,23 @@ class TrainingPreset:
             raise PWOC3DError(f"preset {self.name!r}: steps_per_epoch must be >= 1, got {self.steps_per_epoch}")
 
     def learning_rate_schedule(self, steps_per_epoch):
-        """Adam's rate as a function of the step: `keras.optimizers.schedules.PiecewiseConstantDecay`.
+        """The rate as a function of the step.
 
-        The rate changes after step `epoch * steps_per_epoch` of each boundary
+        "piecewise": `keras.optimizers.schedules.PiecewiseConstantDecay`. The
+        rate changes after step `epoch * steps_per_epoch` of each boundary
         epoch (Keras compares `step > boundary`), i.e. from the second step of
         that epoch on; a one-step lag of no consequence, kept for the
         authors' schedule's exact boundaries.
+        "warmup_cosine": `keras.optimizers.schedules.CosineDecay` with its
+        linear warm-up from 0.
         """
+        if self.schedule == "warmup_cosine":
+            peak, final = (float(rate) for rate in self.learning_rates)
+            warmup_steps = int(self.boundary_epochs[0] * steps_per_epoch)
+            return keras.optimizers.schedules.CosineDecay(
+                0.0, self.epochs * steps_per_epoch - warmup_steps, alpha=final / peak,
+                warmup_target=peak, warmup_steps=warmup_steps,
+            )
         if not self.boundary_epochs:
             return float(self.learning_rates[0])
         boundaries = [int(epoch * steps_per_epoch) for epoch in self.boundary_epochs]

@@ -52,16 +52,20 @@ def build_model(variant, mean_pixel, weights=None):
 
 
 def compile_for_preset(model, preset, steps_per_epoch, initial_step=0, jit_compile="auto", run_eagerly=False):
-    """Compile `model` with the preset's optimizer, loss and metrics.
+    """Compile `model` with the preset's optimizer (Adam or AdamW, its schedule and clipping), loss and metrics.
 
     `initial_step` starts the learning-rate schedule there (the second stage of
     a staged run). `jit_compile` as `keras.Model.compile`.
     """
-    optimizer = keras.optimizers.Adam(preset.learning_rate_schedule(steps_per_epoch))
+    rate = preset.learning_rate_schedule(steps_per_epoch)
+    if preset.optimizer == "adamw":
+        optimizer = keras.optimizers.AdamW(rate, weight_decay=preset.weight_decay, global_clipnorm=preset.clipnorm)
+    else:
+        optimizer = keras.optimizers.Adam(rate, global_clipnorm=preset.clipnorm)
     if preset.loss == "fine_tuning":
         losses, loss_weights = {SCENE_FLOW_KEY: FineTuningLoss()}, None
     else:
-        losses, loss_weights = multiscale_loss(preset.loss)
+        losses, loss_weights = multiscale_loss(preset.loss, preset.loss_weights)
     model.compile(
         optimizer=optimizer,
         loss=losses,

@@ -229,3 +229,12 @@ def test_compile_and_fit_with_dict_losses(variant):
     )
     evaluated = model.evaluate(images, targets, batch_size=2, verbose=0, return_dict=True)
     assert evaluated["loss"] == pytest.approx(expected, rel=1e-4)
+
+
+def test_multiscale_loss_weights_can_be_replaced():
+    _, weights = multiscale_loss("authors", weights=(0, 0, 0.5, 1, 4))
+    assert list(weights.values()) == [0.0, 0.0, 0.5, 1.0, 4.0]
+    _, authors = multiscale_loss("authors")
+    assert list(authors.values()) == [1.0, 1.0, 1.0, 2.0, 4.0]
+    with pytest.raises(ValueError, match="5 loss weights"):
+        multiscale_loss("paper", weights=(1, 2, 3))

@@ -63,3 +63,39 @@ def test_overrides_replace_fields_and_keep_the_original():
 def test_bad_presets_are_named(name, overrides, message):
     with pytest.raises(PWOC3DError, match=message):
         get_preset(name, **overrides)
+
+
+def test_warmup_cosine_rises_linearly_then_falls_along_a_cosine_to_the_final_rate():
+    preset = get_preset("synthetic", schedule="warmup_cosine", learning_rates=(1e-3, 1e-5), boundary_epochs=(1,),
+                        epochs=5, steps_per_epoch=10)
+    schedule = preset.learning_rate_schedule(steps_per_epoch=10)
+    assert _rate(schedule, 0) == 0.0
+    assert _rate(schedule, 5) == pytest.approx(5e-4, rel=1e-5)
+    assert _rate(schedule, 10) == pytest.approx(1e-3, rel=1e-5)
+    # Halfway through the 40 decay steps the cosine is at the mean of peak and final.
+    assert _rate(schedule, 30) == pytest.approx((1e-3 + 1e-5) / 2, rel=1e-5)
+    assert _rate(schedule, 50) == pytest.approx(1e-5, rel=1e-4)
+
+
+def test_the_authors_presets_keep_adam_without_clipping_or_decay():
+    for name in ("flyingthings3d", "kitti"):
+        preset = PRESETS[name]
+        assert (preset.optimizer, preset.schedule, preset.weight_decay, preset.clipnorm, preset.loss_weights) == (
+            "adam", "piecewise", 0.0, None, None)
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ({"schedule": "step"}, "unknown schedule 'step'"),
+        ({"optimizer": "sgd"}, "unknown optimizer 'sgd'"),
+        ({"schedule": "warmup_cosine", "learning_rates": (1e-3, 1e-5), "boundary_epochs": (500,)},
+         "one warm-up epoch before the last"),
+        ({"weight_decay": 1e-4, "optimizer": "adam"}, "weight_decay needs the 'adamw' optimizer"),
+        ({"loss_weights": (1, 2)}, "5 weights of a multi-scale loss"),
+        ({"clipnorm": 0.0}, "clipnorm must be > 0"),
+    ],
+)
+def test_bad_optimizer_settings_are_named(overrides, message):
+    with pytest.raises(PWOC3DError, match=message):
+        get_preset("synthetic", **overrides)

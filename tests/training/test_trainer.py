@@ -49,6 +49,20 @@ def test_fit_steps_lower_the_loss():
     assert losses[-1] < 0.8 * losses[0], losses
 
 
+def test_the_preset_chooses_adamw_its_decay_clipping_and_schedule():
+    preset = get_preset("synthetic", optimizer="adamw", weight_decay=1e-4, clipnorm=1.0, schedule="warmup_cosine",
+                        learning_rates=(1e-3, 1e-5), boundary_epochs=(1,), epochs=4, steps_per_epoch=5)
+    model = PWOC3D(PWOC3DConfig(variant="basic"))
+    compile_for_preset(model, preset, steps_per_epoch=5)
+    optimizer = model.optimizer
+    assert isinstance(optimizer, keras.optimizers.AdamW)
+    assert (optimizer.weight_decay, optimizer.global_clipnorm) == (1e-4, 1.0)
+    assert float(keras.ops.convert_to_numpy(optimizer.learning_rate)) == 0.0  # warm-up starts at 0
+    adam = get_preset("flyingthings3d")
+    compile_for_preset(model, adam, steps_per_epoch=5)
+    assert type(model.optimizer) is keras.optimizers.Adam and model.optimizer.global_clipnorm is None
+
+
 def _training_state(model):
     """(weights per layer, the optimizer's variables: iterations and Adam's moments) as NumPy arrays."""
     # Names, not paths: a path starts with the optimizer's name, which differs between instances.
