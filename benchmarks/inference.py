@@ -32,7 +32,7 @@ HEIGHT, WIDTH = 375, 1242
 
 def _images():
     """One synthetic quadruple of the KITTI size, batch 1 (NumPy)."""
-    from pwoc3d_keras.constants import IMAGE_KEYS
+    from pwoc3d_keras.contract import IMAGE_KEYS
     from pwoc3d_keras.data.synthetic import SyntheticScenes
 
     sample = SyntheticScenes(1, HEIGHT, WIDTH)[0]
@@ -72,7 +72,7 @@ def _forward(model, backend):
     """The fastest compiled forward function of `model` in `backend`."""
     import keras
 
-    from pwoc3d_keras.constants import SCENE_FLOW_KEY
+    from pwoc3d_keras.contract import PRED_SCENE_FLOW
 
     if backend == "jax":
         import jax
@@ -85,19 +85,19 @@ def _forward(model, backend):
         @jax.jit
         def run(images):
             outputs, _ = model.stateless_call(*state, images, training=False)
-            return outputs[SCENE_FLOW_KEY]
+            return outputs[PRED_SCENE_FLOW]
 
         return run
     if backend == "tensorflow":
         import tensorflow as tf
 
-        return tf.function(lambda images: model(images, training=False)[SCENE_FLOW_KEY],
+        return tf.function(lambda images: model(images, training=False)[PRED_SCENE_FLOW],
                            jit_compile=os.environ.get("PWOC3D_TF_JIT") == "1")
     import torch
 
     def run(images):
         with torch.inference_mode():
-            return model(images, training=False)[SCENE_FLOW_KEY]
+            return model(images, training=False)[PRED_SCENE_FLOW]
 
     return run
 

@@ -29,7 +29,8 @@ import numpy as np  # noqa: E402
 import tensorflow as tf  # noqa: E402
 
 from machine import describe  # noqa: E402
-from pwoc3d_keras.constants import IMAGE_KEYS, MULTISCALE_KEYS, PYRAMID_LEVELS  # noqa: E402
+from pwoc3d_keras.constants import PYRAMID_LEVELS  # noqa: E402
+from pwoc3d_keras.contract import IMAGE_KEYS, MULTISCALE_KEYS  # noqa: E402
 from pwoc3d_keras.data.synthetic import SyntheticScenes  # noqa: E402
 from pwoc3d_keras.layers import cost_volume  # noqa: E402
 from pwoc3d_keras.layers.preprocessing import resize_bilinear  # noqa: E402

@@ -21,7 +21,8 @@ import argparse
 import keras
 import numpy as np
 
-from pwoc3d_keras.constants import FLOW_SCALE, IMAGE_KEYS
+from pwoc3d_keras.constants import FLOW_SCALE
+from pwoc3d_keras.contract import IMAGE_KEYS
 from pwoc3d_keras.data.synthetic import SyntheticScenes
 from pwoc3d_keras.models import PWOC3DConfig, PWOC3DLayer, load_pwoc3d
 

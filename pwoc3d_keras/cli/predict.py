@@ -5,7 +5,7 @@ import os
 import sys
 
 from pwoc3d_keras.cli import EXIT_FAILURE, EXIT_OK
-from pwoc3d_keras.constants import OCCLUSION_KEY
+from pwoc3d_keras.contract import PRED_OCCLUSION
 
 _EPILOG = """\
 inputs:
@@ -150,4 +150,4 @@ def _calibration(args):
 
 
 def _has_occlusion(model):
-    return isinstance(model.output, dict) and OCCLUSION_KEY in model.output
+    return isinstance(model.output, dict) and PRED_OCCLUSION in model.output

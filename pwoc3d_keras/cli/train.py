@@ -57,14 +57,14 @@ def _budget_seconds(args, preset):
 
 
 def _save_pictures(model, sample, folder):
-    from pwoc3d_keras.constants import IMAGE_KEYS, OCCLUSION_KEY, SCENE_FLOW_KEY
+    from pwoc3d_keras.contract import GT_SCENE_FLOW, GT_VALID, IMAGE_KEYS, PRED_OCCLUSION, PRED_SCENE_FLOW
     from pwoc3d_keras.visualization import save_visualization
 
     inputs = {key: sample[key][None] for key in IMAGE_KEYS}
     outputs = model.predict_on_batch(inputs)
-    occlusion = outputs[OCCLUSION_KEY][0] if OCCLUSION_KEY in outputs else None
-    return save_visualization(folder, "val_000", sample, outputs[SCENE_FLOW_KEY][0], occlusion=occlusion,
-                              ground_truth=sample["scene_flow"], valid=sample["valid"])
+    occlusion = outputs[PRED_OCCLUSION][0] if PRED_OCCLUSION in outputs else None
+    return save_visualization(folder, "val_000", sample, outputs[PRED_SCENE_FLOW][0], occlusion=occlusion,
+                              ground_truth=sample[GT_SCENE_FLOW], valid=sample[GT_VALID])
 
 
 def run(args):

@@ -98,7 +98,7 @@ def _jobs(args):
         raise PWOC3DError(f"FILE.sfl names must differ, as they name the pictures; repeated: {duplicates}")
     count = len(args.files)
     return [
-        {"name": name, "scene_flow": path, "image": image, "ground_truth": truth}
+        {"name": name, "estimate": path, "image": image, "ground_truth": truth}
         for name, path, image, truth in zip(
             names, args.files, args.images or [None] * count, args.ground_truth or [None] * count
         )
@@ -111,14 +111,14 @@ def _load(job):
     from pwoc3d_keras.io.images import read_image
     from pwoc3d_keras.io.sfl import read_sfl
 
-    scene_flow = read_sfl(job["scene_flow"])
-    arrays = {"scene_flow": scene_flow}
+    scene_flow = read_sfl(job["estimate"])
+    arrays = {"estimate": scene_flow}
     for key, reader in (("image", read_image), ("ground_truth", read_sfl)):
         if job[key] is not None:
             arrays[key] = reader(job[key])
             if arrays[key].shape[:2] != scene_flow.shape[:2]:
                 raise PWOC3DError(
-                    f"{job[key]} is {arrays[key].shape[:2]} pixels but {job['scene_flow']} is {scene_flow.shape[:2]}"
+                    f"{job[key]} is {arrays[key].shape[:2]} pixels but {job['estimate']} is {scene_flow.shape[:2]}"
                 )
     return arrays
 
@@ -128,7 +128,7 @@ def _panels(arrays, max_flow, max_disparity):
     from pwoc3d_keras.visualization import disparity_pair_to_color, flow_to_color, scene_flow_panels
     from pwoc3d_keras.visualization.figures import Panel
 
-    scene_flow = arrays["scene_flow"]
+    scene_flow = arrays["estimate"]
     # scene_flow_panels always draws a left image; without one, draw on black and drop that panel.
     image = arrays.get("image", np.zeros(scene_flow.shape[:2] + (3,), np.uint8))
     panels = scene_flow_panels({"left_t0": image}, scene_flow, ground_truth=arrays.get("ground_truth"))

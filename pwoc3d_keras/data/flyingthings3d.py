@@ -32,7 +32,15 @@ import pathlib
 
 import numpy as np
 
-from pwoc3d_keras.constants import IMAGE_KEYS
+from pwoc3d_keras.contract import (
+    BACKWARD_KEYS,
+    FORWARD_KEYS,
+    GT_SCENE_FLOW,
+    GT_SCENE_FLOW_BACKWARD,
+    GT_VALID,
+    GT_VALID_BACKWARD,
+    IMAGE_KEYS,
+)
 from pwoc3d_keras.data.ground_truth import finite_scene_flow
 from pwoc3d_keras.errors import FormatError
 from pwoc3d_keras.io.images import read_image
@@ -50,7 +58,7 @@ VALIDATION_SEQUENCES_PER_LETTER = 50
 FIRST_FRAME, LAST_FRAME = 6, 15
 SPLITS = ("train", "val", "all")
 PASSES = ("finalpass", "cleanpass")
-SAMPLE_KEYS = IMAGE_KEYS + ("scene_flow", "valid", "scene_flow_backward", "valid_backward")
+SAMPLE_KEYS = IMAGE_KEYS + FORWARD_KEYS + BACKWARD_KEYS
 
 
 def split_sequences(split):
@@ -134,8 +142,8 @@ class FlyingThings3D(collections.abc.Sequence):
         grid = images["left_t0"].shape[:2]
         scene_flow, valid = self._read_ground_truth(sequence, frame, "future", grid)
         backward, valid_backward = self._read_ground_truth(sequence, frame + 1, "past", grid)
-        return {**images, "scene_flow": scene_flow, "valid": valid,
-                "scene_flow_backward": backward, "valid_backward": valid_backward}
+        return {**images, GT_SCENE_FLOW: scene_flow, GT_VALID: valid,
+                GT_SCENE_FLOW_BACKWARD: backward, GT_VALID_BACKWARD: valid_backward}
 
     def _check_folders(self):
         top = [f"frames_{self.pass_name}", "disparity", "disparity_change", "optical_flow"]

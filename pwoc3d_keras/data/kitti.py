@@ -20,7 +20,7 @@ import pathlib
 
 import numpy as np
 
-from pwoc3d_keras.constants import IMAGE_KEYS
+from pwoc3d_keras.contract import GT_OBJECT_MAP, GT_SCENE_FLOW, GT_VALID, IMAGE_KEYS
 from pwoc3d_keras.errors import FormatError
 from pwoc3d_keras.io.images import read_image, read_unchanged
 from pwoc3d_keras.io.kitti_png import read_kitti_disparity, read_kitti_flow
@@ -38,7 +38,7 @@ _SPLIT_SCENES = {
     "all": tuple(range(_SCENES_PER_FOLDER)),
     "test": tuple(range(_SCENES_PER_FOLDER)),
 }
-_GROUND_TRUTH_KEYS = ("scene_flow", "valid", "object_map")
+_GROUND_TRUTH_KEYS = (GT_SCENE_FLOW, GT_VALID, GT_OBJECT_MAP)
 
 
 class KittiSceneFlow(collections.abc.Sequence):
@@ -130,7 +130,7 @@ class KittiSceneFlow(collections.abc.Sequence):
         # The PNG encodings leave arbitrary numbers where the flag says unknown
         # (e.g. -512 px of flow); the sample contract wants 0 there.
         scene_flow = np.concatenate([flow, d0[..., None], d1[..., None]], axis=-1).astype(np.float32) * valid
-        return {"scene_flow": scene_flow, "valid": valid, "object_map": object_map}
+        return {GT_SCENE_FLOW: scene_flow, GT_VALID: valid, GT_OBJECT_MAP: object_map}
 
 
 def _read_object_map(path):

@@ -25,7 +25,7 @@ import re
 
 import numpy as np
 
-from pwoc3d_keras.constants import IMAGE_KEYS
+from pwoc3d_keras.contract import BACKWARD_KEYS, FORWARD_KEYS, IMAGE_KEYS
 from pwoc3d_keras.data.ground_truth import finite_scene_flow
 from pwoc3d_keras.errors import FormatError
 from pwoc3d_keras.io.images import read_image
@@ -36,7 +36,7 @@ SPLITS = ("train", "val", "all", "test")
 # VALIDATION_STRIDE-th, validates: about 25 %, like the authors' random 25 %
 # but reproducible without their seed.
 VALIDATION_STRIDE = 4
-GROUND_TRUTH_KEYS = ("scene_flow", "valid", "scene_flow_backward", "valid_backward")
+GROUND_TRUTH_KEYS = FORWARD_KEYS + BACKWARD_KEYS
 _GROUND_TRUTH_FOLDERS = ("disp1_left", "disp2_FW_left", "disp2_BW_left", "flow_FW_left", "flow_BW_left")
 _FRAME_FILE = re.compile(r"frame_left_(\d{4})\.png")
 
@@ -113,8 +113,8 @@ class Spring(collections.abc.Sequence):
             grid = sample["left_t0"].shape[:2]
             forward = self._read_ground_truth(scene, frame, "FW", grid)
             backward = self._read_ground_truth(scene, frame + 1, "BW", grid)
-            sample["scene_flow"], sample["valid"] = forward
-            sample["scene_flow_backward"], sample["valid_backward"] = backward
+            sample.update(zip(FORWARD_KEYS, forward))
+            sample.update(zip(BACKWARD_KEYS, backward))
         return sample
 
     def _pair_starts(self, scene):

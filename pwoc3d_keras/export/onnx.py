@@ -1,6 +1,6 @@
 """Write PWOC-3D as an ONNX model through tf2onnx."""
 
-from pwoc3d_keras.constants import IMAGE_KEYS
+from pwoc3d_keras.contract import IMAGE_KEYS
 from pwoc3d_keras.export.serving import (
     float32_model,
     input_specs,

@@ -14,7 +14,7 @@ inputs and outputs have the same names and meaning:
 
 import keras
 
-from pwoc3d_keras.constants import IMAGE_KEYS, OCCLUSION_KEY, SCENE_FLOW_KEY
+from pwoc3d_keras.contract import IMAGE_KEYS, PRED_OCCLUSION, PRED_SCENE_FLOW
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.models import PWOC3D
 
@@ -60,5 +60,5 @@ def float32_model(model):
 def serving_outputs(model, images):
     """The outputs a server returns for `images` (a dict keyed by IMAGE_KEYS)."""
     outputs = model(images, training=False)
-    keys = (SCENE_FLOW_KEY, OCCLUSION_KEY) if model.pwoc3d_config.occlusion else (SCENE_FLOW_KEY,)
+    keys = (PRED_SCENE_FLOW, PRED_OCCLUSION) if model.pwoc3d_config.occlusion else (PRED_SCENE_FLOW,)
     return {key: outputs[key] for key in keys}

@@ -19,7 +19,7 @@ import contextlib
 import dataclasses
 import os
 
-from pwoc3d_keras.constants import OCCLUSION_KEY, SCENE_FLOW_KEY
+from pwoc3d_keras.contract import PRED_OCCLUSION, PRED_SCENE_FLOW
 from pwoc3d_keras.geometry import StereoCalibration, scene_flow_to_3d, write_ply
 from pwoc3d_keras.io.kitti_submission import write_kitti_submission
 from pwoc3d_keras.io.sfl import write_sfl
@@ -82,8 +82,8 @@ def write_outputs(options, name, images, result):
     `result`: a `Predictor` result. On any error the sample's planned files
     are removed before the error propagates.
     """
-    scene_flow = result[SCENE_FLOW_KEY]
-    occlusion = result.get(OCCLUSION_KEY)
+    scene_flow = result[PRED_SCENE_FLOW]
+    occlusion = result.get(PRED_OCCLUSION)
     folder = os.fspath(options.folder)
     try:
         write_sfl(os.path.join(folder, f"{name}.sfl"), scene_flow)

@@ -3,7 +3,7 @@
 import keras
 import numpy as np
 
-from pwoc3d_keras.constants import IMAGE_KEYS, OCCLUSION_KEY, SCENE_FLOW_KEY
+from pwoc3d_keras.contract import IMAGE_KEYS, PRED_OCCLUSION, PRED_SCENE_FLOW
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.models import load_pwoc3d
 
@@ -70,10 +70,10 @@ class Predictor:
         # inputs, and a compiled predict function is retraced for every new size.
         outputs = self.model(inputs, training=False)
         if not isinstance(outputs, dict):
-            outputs = {SCENE_FLOW_KEY: outputs}
+            outputs = {PRED_SCENE_FLOW: outputs}
         arrays = {
             key: np.asarray(keras.ops.convert_to_numpy(outputs[key]), dtype=np.float32)
-            for key in (SCENE_FLOW_KEY, OCCLUSION_KEY)
+            for key in (PRED_SCENE_FLOW, PRED_OCCLUSION)
             if key in outputs
         }
         return [{key: array[i] for key, array in arrays.items()} for i in range(len(checked))]

@@ -3,7 +3,8 @@
 import keras
 from keras import ops
 
-from pwoc3d_keras.constants import FLOW_SCALE, IMAGE_KEYS
+from pwoc3d_keras.constants import FLOW_SCALE
+from pwoc3d_keras.contract import IMAGE_KEYS
 
 # Six stride-2 stages: the network runs at a multiple of 2**6.
 SIZE_MULTIPLE = 64

@@ -2,12 +2,8 @@
 
 import keras
 
-from pwoc3d_keras.constants import (
-    IMAGE_KEYS,
-    OCCLUSION_KEY,
-    PYRAMID_LEVELS,
-    SCENE_FLOW_KEY,
-)
+from pwoc3d_keras.constants import PYRAMID_LEVELS
+from pwoc3d_keras.contract import IMAGE_KEYS, OCCLUSION_VIEWS, PRED_OCCLUSION, PRED_SCENE_FLOW
 from pwoc3d_keras.layers import (
     CostVolume,
     OcclusionMask,
@@ -23,8 +19,9 @@ from pwoc3d_keras.models.occlusion_estimator import occlusion_estimator
 from pwoc3d_keras.models.scene_flow_estimator import scene_flow_estimator
 
 PYRAMID_CHANNELS = {6: 196, 5: 128, 4: 96, 3: 64, 2: 32}
-# The three images warped towards left t, in the order of every concatenation.
-WARPED = (("right_t0", "disparity"), ("left_t1", "flow"), ("right_t1", "cross"))
+# The three images warped towards left t and their warp modes, in the order of
+# every concatenation (and of the occlusion output's channels).
+WARPED = tuple(zip(OCCLUSION_VIEWS, ("disparity", "flow", "cross")))
 
 
 def _estimator_channels(level, search_range):
@@ -124,11 +121,11 @@ def build_graph(config):
     )
     refined = keras.layers.Add(name="refined_level_2")([level_estimate, residual])
     outputs["level_2"] = refined
-    outputs[SCENE_FLOW_KEY] = Postprocessing(config.rescale_output, name="postprocessing")(
+    outputs[PRED_SCENE_FLOW] = Postprocessing(config.rescale_output, name="postprocessing")(
         [refined, inputs["left_t0"]]
     )
     if config.occlusion:
-        outputs[OCCLUSION_KEY] = keras.layers.Concatenate(name="occlusion_masks")(masks)
+        outputs[PRED_OCCLUSION] = keras.layers.Concatenate(name="occlusion_masks")(masks)
     return inputs, outputs
 
 

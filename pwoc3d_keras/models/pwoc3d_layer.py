@@ -2,7 +2,7 @@
 
 import keras
 
-from pwoc3d_keras.constants import MULTISCALE_KEYS, OCCLUSION_KEY, SCENE_FLOW_KEY
+from pwoc3d_keras.contract import MULTISCALE_KEYS, PRED_OCCLUSION, PRED_SCENE_FLOW
 from pwoc3d_keras.models.config import PWOC3DConfig
 from pwoc3d_keras.models.pwoc3d import PWOC3D
 
@@ -34,7 +34,7 @@ class PWOC3DLayer(keras.layers.Layer):
 
     def call(self, images, training=None):
         outputs = self.network(images, training=training)
-        return outputs if self.return_all else outputs[SCENE_FLOW_KEY]
+        return outputs if self.return_all else outputs[PRED_SCENE_FLOW]
 
     def compute_output_shape(self, input_shape):
         shapes = list(input_shape.values()) if isinstance(input_shape, dict) else list(input_shape)
@@ -42,10 +42,10 @@ class PWOC3DLayer(keras.layers.Layer):
         scene_flow = (batch, height, width, 4)
         if not self.return_all:
             return scene_flow
-        shapes = {SCENE_FLOW_KEY: scene_flow}
+        shapes = {PRED_SCENE_FLOW: scene_flow}
         shapes.update({key: (batch, None, None, 4) for key in MULTISCALE_KEYS})
         if self.pwoc3d_config.occlusion:
-            shapes[OCCLUSION_KEY] = (batch, None, None, 3)
+            shapes[PRED_OCCLUSION] = (batch, None, None, 3)
         return shapes
 
     def get_config(self):

@@ -8,20 +8,24 @@ uses Keras, because Keras ops inside `dataset.map` break on the JAX and PyTorch 
 Randomness is stateless: every function takes a `seed`, an int32 or int64 tensor of shape
 (2,), and the same seed always gives the same result, so training runs are reproducible.
 
-A sample is a dict of float32 tensors keyed as in CONTRIBUTING.md: the four images
+A sample is a dict of float32 tensors keyed as in `contract.py`: the four images
 (height, width, 3) and, optionally, ground-truth maps (height, width) or
 (height, width, channels), all in the same pixel grid.
 """
 
 import tensorflow as tf
 
-from pwoc3d_keras.constants import IMAGE_KEYS
+from pwoc3d_keras.contract import (
+    BACKWARD_KEYS,
+    FORWARD_KEYS,
+    GT_SCENE_FLOW,
+    GT_SCENE_FLOW_BACKWARD,
+    IMAGE_KEYS,
+    LEFT_T0_ONLY_KEYS,
+)
 
 CROP_MULTIPLE = 64
-BACKWARD_KEYS = ("scene_flow_backward", "valid_backward")
-# Maps defined in left_t0's grid that have no counterpart in left_t1's grid.
-LEFT_T0_ONLY_KEYS = ("object_map", "occlusion")
-FLOW_KEYS = ("scene_flow", "scene_flow_backward")
+FLOW_KEYS = (GT_SCENE_FLOW, GT_SCENE_FLOW_BACKWARD)
 
 _NOISE_SIGMA_RANGE = (0.0, 0.04)
 _CONTRAST_RANGE = (0.2, 1.4)
@@ -185,15 +189,12 @@ def temporal_flip(sample):
     Returns:
         dict with the same keys and shapes.
     """
-    missing = [key for key in BACKWARD_KEYS if key not in sample and key.removesuffix("_backward") in sample]
+    missing = [backward for forward, backward in zip(FORWARD_KEYS, BACKWARD_KEYS)
+               if backward not in sample and forward in sample]
     if missing:
         raise ValueError(f"temporal_flip needs the backward ground truth; the sample lacks {missing}")
-    swaps = {
-        "left_t0": "left_t1",
-        "right_t0": "right_t1",
-        "scene_flow": "scene_flow_backward",
-        "valid": "valid_backward",
-    }
+    left_t0, right_t0, left_t1, right_t1 = IMAGE_KEYS
+    swaps = {left_t0: left_t1, right_t0: right_t1, **dict(zip(FORWARD_KEYS, BACKWARD_KEYS))}
     swaps.update({target: source for source, target in swaps.items()})
     flipped = {}
     for key, value in sample.items():

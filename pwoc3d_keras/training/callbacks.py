@@ -20,15 +20,16 @@ import time
 
 import keras
 
+from pwoc3d_keras.contract import PRED_SCENE_FLOW
 from pwoc3d_keras.errors import FormatError
 from pwoc3d_keras.io.atomic import atomic_copy, atomic_open
 from pwoc3d_keras.io.keras_weights import write_weights
 from pwoc3d_keras.models.loading import unreadable_weights
 from pwoc3d_keras.training import backup
 
-# The name Keras gives the validation SF outlier rate of the "scene_flow"
+# The name Keras gives the validation SF outlier rate of the scene flow
 # output: "val_" + output key + "_" + metric name.
-BEST_MONITOR = "val_scene_flow_outliers_sf"
+BEST_MONITOR = f"val_{PRED_SCENE_FLOW}_outliers_sf"
 BEST_WEIGHTS = "best.weights.h5"
 BEST_RECORD = "best.json"
 TRAINING_LOG = "training_log.csv"

@@ -1,8 +1,8 @@
 """Training losses of PWOC-3D: multi-scale pretraining and robust fine-tuning.
 
-Both losses read the training target of `constants.py`: `y_true` is a float32
-tensor (batch, height, width, 9) with ground truth u, v, d0, d1 in pixels
-(channels 0..3), the validity of each (4..7) and the foreground (8). Each
+Both losses read the training target of `contract.py`: `y_true` is a float32
+tensor (batch, height, width, 9) with ground truth u, v, d0, d1 in pixels,
+the validity of each and the foreground, taken apart by `unpack_target`. Each
 returns one value per sample; Keras' default reduction
 ("sum_over_batch_size") then averages over the batch.
 """
@@ -10,7 +10,8 @@ returns one value per sample; Keras' default reduction
 import keras
 from keras import ops
 
-from pwoc3d_keras.constants import FLOW_SCALE, MULTISCALE_KEYS, TARGET_CHANNELS
+from pwoc3d_keras.constants import FLOW_SCALE
+from pwoc3d_keras.contract import MULTISCALE_KEYS, TARGET_CHANNELS, unpack_target
 from pwoc3d_keras.layers.preprocessing import resize_bilinear
 
 PIXEL_REDUCTIONS = ("mean", "sum")
@@ -71,7 +72,7 @@ class MultiScaleLevelLoss(keras.losses.Loss):
     """Pretraining loss of one pyramid level.
 
     With E (batch, h, w, 4) the level's estimate in units of pixels / 20 and
-    G = resize(y_true[..., 0:4], (h, w)) / 20 (bilinear, values unchanged):
+    G = resize(scene flow of y_true, (h, w)) / 20 (bilinear, values unchanged):
 
         loss_b = reduce over (h, w) of || G_b - E_b ||_2   (norm over the 4 channels)
 
@@ -99,7 +100,7 @@ class MultiScaleLevelLoss(keras.losses.Loss):
     def call(self, y_true, y_pred):
         _check_target(y_true, self.name)
         _check_estimate(y_pred, self.name)
-        gt = _resize_to(y_true[..., 0:4], y_pred) / FLOW_SCALE
+        gt = _resize_to(unpack_target(y_true).scene_flow, y_pred) / FLOW_SCALE
         norms = _safe_norm(gt - y_pred)
         if self.pixel_reduction == "mean":
             return ops.mean(norms, axis=(1, 2))
@@ -119,7 +120,7 @@ def multiscale_loss(variant="authors", weights=None):
 
     Returns:
         (losses, loss_weights): two dicts for `model.compile(loss=..., loss_weights=...)`.
-        The model's other outputs ("scene_flow", "occlusion") get no loss.
+        The model's other outputs (`PRED_SCENE_FLOW`, `PRED_OCCLUSION`) get no loss.
     """
     if variant not in MULTISCALE_VARIANTS:
         raise ValueError(
@@ -135,11 +136,12 @@ def multiscale_loss(variant="authors", weights=None):
 
 @keras.saving.register_keras_serializable(package="pwoc3d")
 class FineTuningLoss(keras.losses.Loss):
-    """Robust loss for sparse ground truth (KITTI fine-tuning), on the "scene_flow" output.
+    """Robust loss for sparse ground truth (KITTI fine-tuning), on the `PRED_SCENE_FLOW` output.
 
     With P (batch, H', W', 4) the prediction in pixels, resized bilinearly to the
-    ground-truth size (H, W) if it differs (values unchanged), G = y_true[..., 0:4]
-    and M the pixels where all four channels are valid:
+    ground-truth size (H, W) if it differs (values unchanged), G and V the scene
+    flow and validity of `unpack_target(y_true)`, and M the pixels where all four
+    channels of V are valid:
 
         r = ( sum over the 4 channels |G - P| / 20 + 0.01 ) ** 0.4
         loss_b = sum over M_b of r / |M_b|          (0 where |M_b| = 0)
@@ -160,7 +162,8 @@ class FineTuningLoss(keras.losses.Loss):
         _check_target(y_true, self.name)
         _check_estimate(y_pred, self.name)
         prediction = _resize_to(y_pred, y_true)
-        mask = ops.prod(y_true[..., 4:8], axis=-1)
-        absolute = ops.sum(ops.abs(y_true[..., 0:4] - prediction), axis=-1) / FLOW_SCALE
+        target = unpack_target(y_true)
+        mask = ops.prod(target.valid, axis=-1)
+        absolute = ops.sum(ops.abs(target.scene_flow - prediction), axis=-1) / FLOW_SCALE
         robust = ops.power(absolute + ROBUST_EPSILON, ROBUST_EXPONENT)
         return ops.divide_no_nan(ops.sum(robust * mask, axis=(1, 2)), ops.sum(mask, axis=(1, 2)))

@@ -1,9 +1,9 @@
 """Keras metrics of scene flow (KITTI 2015 style), averaged over valid pixels.
 
-`y_true` is the training target of `constants.py` (batch, height, width, 9):
+`y_true` is the training target of `contract.py` (batch, height, width, 9):
 ground truth u, v, d0, d1 in pixels, the validity of each, the foreground.
-`y_pred` is the "scene_flow" output (batch, height, width, 4) in pixels, at the
-ground truth's size. Components:
+`y_pred` is the `PRED_SCENE_FLOW` output (batch, height, width, 4) in pixels, at
+the ground truth's size. Components:
 
     D1: d0, error |d0_gt - d0|, valid where d0 is known
     D2: d1, error |d1_gt - d1|, valid where d1 is known
@@ -21,7 +21,7 @@ while no pixel was valid.
 import keras
 from keras import ops
 
-from pwoc3d_keras.constants import TARGET_CHANNELS
+from pwoc3d_keras.contract import TARGET_CHANNELS, unpack_target
 
 COMPONENTS = ("D1", "D2", "Fl", "SF")
 REGIONS = ("all", "bg", "fg")
@@ -38,7 +38,7 @@ def _errors(y_true, y_pred):
 
     SF carries no magnitude: its outliers are derived from the other three.
     """
-    gt, valid = y_true[..., 0:4], y_true[..., 4:8]
+    gt, valid, _ = unpack_target(y_true)
     return {
         "D1": (ops.abs(gt[..., 2] - y_pred[..., 2]), ops.abs(gt[..., 2]), valid[..., 2]),
         "D2": (ops.abs(gt[..., 3] - y_pred[..., 3]), ops.abs(gt[..., 3]), valid[..., 3]),
@@ -53,7 +53,7 @@ def _outlier(error, magnitude):
 
 
 def _region_mask(y_true, region):
-    foreground = ops.cast(y_true[..., 8] > 0.5, y_true.dtype)
+    foreground = ops.cast(unpack_target(y_true).foreground > 0.5, y_true.dtype)
     if region == "fg":
         return foreground
     if region == "bg":
@@ -148,12 +148,12 @@ class OutlierRate(_ValidPixelMean):
 
 
 def scene_flow_metrics(regions=("all",)):
-    """The KITTI set for the "scene_flow" output.
+    """The KITTI set for the `PRED_SCENE_FLOW` output.
 
     Returns [epe_d1, epe_d2, epe_fl, epe_sf] over all valid pixels, then
     [outliers_d1, outliers_d2, outliers_fl, outliers_sf] per region (names
     suffixed "_bg" / "_fg" for those regions), for
-    `model.compile(metrics={"scene_flow": scene_flow_metrics(...)})`.
+    `model.compile(metrics={PRED_SCENE_FLOW: scene_flow_metrics(...)})`.
     """
     end_point_errors = [EndPointError(c) for c in COMPONENTS]
     return end_point_errors + [OutlierRate(c, region) for region in regions for c in COMPONENTS]

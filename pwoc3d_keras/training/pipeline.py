@@ -6,47 +6,33 @@ format -> prefetch. Everything inside the pipeline is plain `tf`, so the dataset
 feed `model.fit` under the TensorFlow, JAX and PyTorch backends alike.
 
 Model format: inputs are a dict {key: (batch, height, width, 3)} over `IMAGE_KEYS`;
-targets a dict {key: target} over `output_keys`, where `target` is one
-(batch, height, width, 9) tensor shared by every key (see `constants.TARGET_CHANNELS`):
-
-    target = concat(scene_flow (4), valid (4), foreground (1))
-
-with foreground = `object_map` when the source has one, else 0. A source without ground
-truth (a test split) yields the inputs dict alone.
+targets a dict {key: target} over `output_keys`, where `target` is the one
+(batch, height, width, 9) training target of `contract.pack_target`, shared by every key.
+A source without ground truth (a test split) yields the inputs dict alone.
 """
 
 import numpy as np
 import tensorflow as tf
 
-from pwoc3d_keras.constants import IMAGE_KEYS, MULTISCALE_KEYS, SCENE_FLOW_KEY
-from pwoc3d_keras.training.augmentation import BACKWARD_KEYS, augment_sample, random_crop
+from pwoc3d_keras.contract import (
+    BACKWARD_KEYS,
+    GT_OBJECT_MAP,
+    GT_SCENE_FLOW,
+    GT_VALID,
+    IMAGE_KEYS,
+    MULTISCALE_KEYS,
+    PRED_SCENE_FLOW,
+    SAMPLE_SHAPES,
+    check_sample_keys,
+    pack_target,
+)
+from pwoc3d_keras.training.augmentation import augment_sample, random_crop
 
 # The recipe's flip probability (FlyingThings3D) when a flip is switched on.
 FLIP_PROBABILITY = 0.5
 
-# Per-key shape of a sample's value; None where it varies between datasets.
-_SAMPLE_SHAPES = {
-    **{key: (None, None, 3) for key in IMAGE_KEYS},
-    "scene_flow": (None, None, 4),
-    "valid": (None, None, 4),
-    "scene_flow_backward": (None, None, 4),
-    "valid_backward": (None, None, 4),
-    "object_map": (None, None),
-    "occlusion": (None, None, 3),
-}
 # The keys a batch keeps: those the model format reads.
-_FORMAT_KEYS = IMAGE_KEYS + ("scene_flow", "valid", "object_map")
-
-
-def _check_keys(keys):
-    unknown = [key for key in keys if key not in _SAMPLE_SHAPES]
-    if unknown:
-        raise ValueError(f"source.sample_keys {keys}: unknown keys {unknown}; known are {tuple(_SAMPLE_SHAPES)}")
-    missing = [key for key in IMAGE_KEYS if key not in keys]
-    if "scene_flow" in keys and "valid" not in keys:
-        missing.append("valid")
-    if missing:
-        raise ValueError(f"source.sample_keys {keys} lacks {missing}")
+_FORMAT_KEYS = IMAGE_KEYS + (GT_SCENE_FLOW, GT_VALID, GT_OBJECT_MAP)
 
 
 def _loader(source, keys, cache):
@@ -68,7 +54,7 @@ def _loader(source, keys, cache):
             raise KeyError(f"sample {index} ({source.names[index]!r}) lacks {missing} of source.sample_keys")
         values = [np.asarray(sample[key], dtype=np.float32) for key in keys]
         for key, value in zip(keys, values):
-            expected = _SAMPLE_SHAPES[key]
+            expected = SAMPLE_SHAPES[key]
             if value.ndim != len(expected) or value.shape[2:] != expected[2:]:
                 raise ValueError(
                     f"sample {index} ({source.names[index]!r}): {key} has shape {value.shape}, expected {expected}"
@@ -82,13 +68,9 @@ def _loader(source, keys, cache):
 
 def _to_model_format(batch, output_keys):
     inputs = {key: batch[key] for key in IMAGE_KEYS}
-    if "scene_flow" not in batch:
+    if GT_SCENE_FLOW not in batch:
         return inputs
-    if "object_map" in batch:
-        foreground = batch["object_map"][..., tf.newaxis]
-    else:
-        foreground = tf.zeros_like(batch["scene_flow"][..., :1])
-    target = tf.concat([batch["scene_flow"], batch["valid"], foreground], axis=-1)
+    target = pack_target(batch[GT_SCENE_FLOW], batch[GT_VALID], batch.get(GT_OBJECT_MAP))
     return inputs, {key: target for key in output_keys}
 
 
@@ -103,7 +85,7 @@ def make_dataset(
     repeat=False,
     seed=0,
     num_parallel_calls=tf.data.AUTOTUNE,
-    output_keys=(SCENE_FLOW_KEY,) + MULTISCALE_KEYS,
+    output_keys=(PRED_SCENE_FLOW,) + MULTISCALE_KEYS,
     prefetch=tf.data.AUTOTUNE,
     cache=False,
 ):
@@ -133,10 +115,10 @@ def make_dataset(
 
     Returns:
         A `tf.data.Dataset` of (inputs, targets), or of inputs alone when the source
-        has no `scene_flow` (see the module docstring).
+        has no ground truth (see the module docstring).
     """
     keys = tuple(source.sample_keys)
-    _check_keys(keys)
+    check_sample_keys(keys)
     has_backward = all(key in keys for key in BACKWARD_KEYS)
     vertical_probability = FLIP_PROBABILITY if vertical_flip else 0.0
     temporal_probability = FLIP_PROBABILITY if temporal_flip and has_backward else 0.0
@@ -156,7 +138,7 @@ def make_dataset(
 
     def load_and_prepare(index, draw):
         values = tf.numpy_function(load, [index], [tf.float32] * len(keys))
-        sample = {key: tf.ensure_shape(value, _SAMPLE_SHAPES[key]) for key, value in zip(keys, values)}
+        sample = {key: tf.ensure_shape(value, SAMPLE_SHAPES[key]) for key, value in zip(keys, values)}
         crop_seed, augment_seed = tf.unstack(tf.random.experimental.stateless_split(tf.stack([draw, index]), num=2))
         if crop_size is not None:
             sample = random_crop(sample, crop_size, crop_seed)

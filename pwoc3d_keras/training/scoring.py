@@ -3,7 +3,7 @@
 import numpy as np
 import keras
 
-from pwoc3d_keras.constants import IMAGE_KEYS, SCENE_FLOW_KEY
+from pwoc3d_keras.contract import GT_OBJECT_MAP, GT_SCENE_FLOW, GT_VALID, IMAGE_KEYS, PRED_SCENE_FLOW
 from pwoc3d_keras.training.evaluation import SceneFlowEvaluator
 
 MODEL_ROW = "PWOC-3D"
@@ -13,7 +13,7 @@ ZERO_ROW = "zero motion"
 def predict_sample(model, sample):
     """The model's "scene_flow" (height, width, 4) for one sample dict, at batch 1."""
     inputs = {key: np.asarray(sample[key], np.float32)[np.newaxis] for key in IMAGE_KEYS}
-    return np.asarray(model.predict_on_batch(inputs)[SCENE_FLOW_KEY][0])
+    return np.asarray(model.predict_on_batch(inputs)[PRED_SCENE_FLOW][0])
 
 
 def score(model, source, limit=None, methods=None, verbose=1):
@@ -32,20 +32,20 @@ def score(model, source, limit=None, methods=None, verbose=1):
         {row name: SceneFlowEvaluator.results()} for `evaluation.format_table`,
         "PWOC-3D" first, "zero motion" last.
     """
-    if "scene_flow" not in source.sample_keys:
+    if GT_SCENE_FLOW not in source.sample_keys:
         raise ValueError(f"the samples carry no ground truth (keys {tuple(source.sample_keys)}); choose a split with it")
     estimators = {}
     if model is not None:
         estimators[MODEL_ROW] = lambda sample: predict_sample(model, sample)
     estimators.update(methods or {})
-    estimators[ZERO_ROW] = lambda sample: np.zeros_like(sample["scene_flow"])
+    estimators[ZERO_ROW] = lambda sample: np.zeros_like(sample[GT_SCENE_FLOW])
     evaluators = {name: SceneFlowEvaluator() for name in estimators}
     count = len(source) if limit is None else min(limit, len(source))
     progress = keras.utils.Progbar(count, unit_name="frame", verbose=1 if verbose else 0)
     for index in range(count):
         sample = source[index]
-        foreground = sample.get("object_map")
+        foreground = sample.get(GT_OBJECT_MAP)
         for name, estimate in estimators.items():
-            evaluators[name].update(sample["scene_flow"], sample["valid"], estimate(sample), foreground)
+            evaluators[name].update(sample[GT_SCENE_FLOW], sample[GT_VALID], estimate(sample), foreground)
         progress.update(index + 1)
     return {name: evaluator.results() for name, evaluator in evaluators.items()}

@@ -20,7 +20,7 @@ import os
 
 import keras
 
-from pwoc3d_keras.constants import SCENE_FLOW_KEY
+from pwoc3d_keras.contract import PRED_SCENE_FLOW
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.io.atomic import check_output_folder
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, load_pwoc3d
@@ -63,14 +63,14 @@ def compile_for_preset(model, preset, steps_per_epoch, initial_step=0, jit_compi
     else:
         optimizer = keras.optimizers.Adam(rate, global_clipnorm=preset.clipnorm)
     if preset.loss == "fine_tuning":
-        losses, loss_weights = {SCENE_FLOW_KEY: FineTuningLoss()}, None
+        losses, loss_weights = {PRED_SCENE_FLOW: FineTuningLoss()}, None
     else:
         losses, loss_weights = multiscale_loss(preset.loss, preset.loss_weights)
     model.compile(
         optimizer=optimizer,
         loss=losses,
         loss_weights=loss_weights,
-        metrics={SCENE_FLOW_KEY: scene_flow_metrics(preset.validation_regions)},
+        metrics={PRED_SCENE_FLOW: scene_flow_metrics(preset.validation_regions)},
         jit_compile=jit_compile,
         run_eagerly=run_eagerly,
     )

@@ -15,6 +15,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
+from pwoc3d_keras.contract import OCCLUSION_VIEWS
 from pwoc3d_keras.visualization import _checks, layout
 from pwoc3d_keras.visualization.disparity_color import disparity_pair_to_color, known_disparity
 from pwoc3d_keras.visualization.error_maps import (
@@ -25,7 +26,7 @@ from pwoc3d_keras.visualization.error_maps import (
     outlier_to_color,
 )
 from pwoc3d_keras.visualization.flow_color import flow_to_color, known_flow
-from pwoc3d_keras.visualization.occlusion import OCCLUSION_NAMES, OCCLUSION_TITLES, occlusion_to_image
+from pwoc3d_keras.visualization.occlusion import OCCLUSION_TITLES, occlusion_to_image
 
 
 class Panel(NamedTuple):
@@ -138,7 +139,7 @@ def _occlusion_panels(occlusion, shape):
     resized = np.clip(resized.astype(np.float64), 0.0, 1.0)
     panels = {
         f"occlusion_{name}": Panel(title, occlusion_to_image(resized[..., i]))
-        for i, (name, title) in enumerate(zip(OCCLUSION_NAMES, OCCLUSION_TITLES))
+        for i, (name, title) in enumerate(zip(OCCLUSION_VIEWS, OCCLUSION_TITLES))
     }
     panels["occlusion_all"] = Panel("visible in all three", occlusion_to_image(np.prod(resized, axis=-1)))
     return panels

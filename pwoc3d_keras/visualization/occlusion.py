@@ -4,9 +4,7 @@ import numpy as np
 
 from pwoc3d_keras.visualization import _checks, layout
 
-# Channel order of the model's "occlusion" output: visibility, seen from
-# left_t0, of the pixel in each of the other three images.
-OCCLUSION_NAMES = ("right_t0", "left_t1", "right_t1")
+# Captions of the channels of `contract.OCCLUSION_VIEWS`.
 OCCLUSION_TITLES = ("visible in right t", "visible in left t+1", "visible in right t+1")
 
 

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from pwoc3d_keras.constants import IMAGE_KEYS
+from pwoc3d_keras.contract import IMAGE_KEYS
 from pwoc3d_keras.data.kitti import KITTI_VALIDATION_SCENES, KittiSceneFlow
 from pwoc3d_keras.errors import FormatError
 import tree_builders as tb

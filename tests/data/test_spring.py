@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import tree_builders as tb
 
-from pwoc3d_keras.constants import IMAGE_KEYS
+from pwoc3d_keras.contract import IMAGE_KEYS
 from pwoc3d_keras.data.spring import Spring, split_scenes
 from pwoc3d_keras.errors import FormatError
 

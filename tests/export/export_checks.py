@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from pwoc3d_keras.constants import IMAGE_KEYS
+from pwoc3d_keras.contract import IMAGE_KEYS
 
 
 def random_images(batch, height, width, seed=0):

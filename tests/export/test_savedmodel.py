@@ -14,7 +14,7 @@ import keras
 import numpy as np
 import pytest
 
-from pwoc3d_keras.constants import IMAGE_KEYS
+from pwoc3d_keras.contract import IMAGE_KEYS
 from pwoc3d_keras.export import export_pwoc3d
 from pwoc3d_keras.models import load_pwoc3d
 from export_checks import assert_close, random_images

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pwoc3d_keras.constants import IMAGE_KEYS
+from pwoc3d_keras.contract import IMAGE_KEYS
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.inference import Predictor, predict_scene_flow, size_batches
 

@@ -11,7 +11,8 @@ import pytest
 import tensorflow as tf
 from keras import ops
 
-from pwoc3d_keras.constants import IMAGE_KEYS, MEAN_PIXELS
+from pwoc3d_keras.constants import MEAN_PIXELS
+from pwoc3d_keras.contract import IMAGE_KEYS
 from pwoc3d_keras.layers.preprocessing import (
     Postprocessing,
     Preprocessing,

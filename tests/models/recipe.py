@@ -14,7 +14,7 @@ import pathlib
 import numpy as np
 
 from authors_checkpoint import SUFFIX, write_checkpoint
-from pwoc3d_keras.constants import IMAGE_KEYS
+from pwoc3d_keras.contract import IMAGE_KEYS
 from pwoc3d_keras.io.images import read_image
 from pwoc3d_keras.models.checkpoint import MEAN_PIXEL_KEY
 

@@ -10,7 +10,8 @@ import keras
 import numpy as np
 import pytest
 
-from pwoc3d_keras.constants import IMAGE_KEYS, PYRAMID_LEVELS
+from pwoc3d_keras.constants import PYRAMID_LEVELS
+from pwoc3d_keras.contract import IMAGE_KEYS
 from pwoc3d_keras.data.synthetic import SyntheticScenes
 from pwoc3d_keras.layers.preprocessing import resize_bilinear
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig

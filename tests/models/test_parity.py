@@ -7,7 +7,7 @@ warps replaced by the identity the same comparison misses by over 100x.
 
 import pytest
 
-from pwoc3d_keras.constants import MULTISCALE_KEYS, SCENE_FLOW_KEY
+from pwoc3d_keras.contract import MULTISCALE_KEYS, PRED_SCENE_FLOW
 from pwoc3d_keras.layers import SceneFlowWarp
 from pwoc3d_keras.models import load_pwoc3d
 from recipe import SCENES, VARIANTS, relative_error
@@ -25,7 +25,7 @@ def reference_errors(model, variant, scene, images, expected):
     `_level2` are the multi-scale estimates (/20 units, level 2 refined).
     """
     outputs = model.predict(images, verbose=0)
-    pairs = {f"{variant}_{scene}_prediction": outputs[SCENE_FLOW_KEY][0]}
+    pairs = {f"{variant}_{scene}_prediction": outputs[PRED_SCENE_FLOW][0]}
     pairs.update({f"{variant}_{scene}_{key.replace('_', '')}": outputs[key][0] for key in MULTISCALE_KEYS})
     errors = {}
     for name, actual in pairs.items():

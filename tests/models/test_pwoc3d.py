@@ -5,7 +5,7 @@ import pytest
 
 import keras
 
-from pwoc3d_keras.constants import IMAGE_KEYS, MULTISCALE_KEYS, OCCLUSION_KEY, SCENE_FLOW_KEY
+from pwoc3d_keras.contract import IMAGE_KEYS, MULTISCALE_KEYS, PRED_OCCLUSION, PRED_SCENE_FLOW
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, PWOC3DLayer, load_pwoc3d
 
 pytestmark = pytest.mark.multibackend
@@ -49,18 +49,18 @@ def test_trainable_parameters(variant, count):
 
 def test_outputs_and_their_shapes():
     outputs = PWOC3D()(random_images(batch=2, height=100, width=130))
-    assert tuple(outputs[SCENE_FLOW_KEY].shape) == (2, 100, 130, 4)
+    assert tuple(outputs[PRED_SCENE_FLOW].shape) == (2, 100, 130, 4)
     # 100 x 130 runs at 128 x 128: level l is 128 / 2**l on each side.
     for level, key in zip((6, 5, 4, 3, 2), MULTISCALE_KEYS):
         assert tuple(outputs[key].shape) == (2, 128 // 2**level, 128 // 2**level, 4)
-    masks = keras.ops.convert_to_numpy(outputs[OCCLUSION_KEY])
+    masks = keras.ops.convert_to_numpy(outputs[PRED_OCCLUSION])
     assert masks.shape == (2, 32, 32, 3)
     assert masks.min() >= 0.0 and masks.max() <= 1.0
 
 
 def test_variants_without_occlusion_have_no_masks():
     for variant in ("fpn", "basic"):
-        assert OCCLUSION_KEY not in PWOC3D(PWOC3DConfig(variant=variant)).output_names
+        assert PRED_OCCLUSION not in PWOC3D(PWOC3DConfig(variant=variant)).output_names
 
 
 def test_one_feature_tower_serves_all_four_images():
@@ -73,16 +73,16 @@ def test_one_feature_tower_serves_all_four_images():
 
 def test_a_list_in_image_key_order_equals_the_dict(official):
     images = random_images()
-    as_dict = official(images)[SCENE_FLOW_KEY]
-    as_list = official([images[key] for key in IMAGE_KEYS])[SCENE_FLOW_KEY]
+    as_dict = official(images)[PRED_SCENE_FLOW]
+    as_list = official([images[key] for key in IMAGE_KEYS])[PRED_SCENE_FLOW]
     np.testing.assert_array_equal(keras.ops.convert_to_numpy(as_dict), keras.ops.convert_to_numpy(as_list))
 
 
 def test_rescaled_output_multiplies_by_the_resize_ratio(official, recipe_checkpoint, recipe_scenes):
     images = recipe_scenes["scene200x333"]
     rescaled = load_pwoc3d(recipe_checkpoint("occ"), PWOC3DConfig(rescale_output=True))
-    a = official.predict(images, verbose=0)[SCENE_FLOW_KEY]
-    b = rescaled.predict(images, verbose=0)[SCENE_FLOW_KEY]
+    a = official.predict(images, verbose=0)[PRED_SCENE_FLOW]
+    b = rescaled.predict(images, verbose=0)[PRED_SCENE_FLOW]
     # 200 x 333 runs at 192 x 320.
     np.testing.assert_allclose(b, a * np.array([333 / 320, 200 / 192, 333 / 320, 333 / 320]), rtol=1e-5, atol=1e-7)
 
@@ -133,5 +133,5 @@ def test_layer_inside_a_user_model_round_trips(tmp_path):
 def test_layer_returns_all_outputs_on_request():
     layer = PWOC3DLayer(return_all=True)
     outputs = layer(random_images())
-    assert set(outputs) == {SCENE_FLOW_KEY, OCCLUSION_KEY, *MULTISCALE_KEYS}
+    assert set(outputs) == {PRED_SCENE_FLOW, PRED_OCCLUSION, *MULTISCALE_KEYS}
     assert PWOC3DLayer.from_config(layer.get_config()).return_all

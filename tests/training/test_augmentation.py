@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import tensorflow as tf
 
-from pwoc3d_keras.constants import IMAGE_KEYS
+from pwoc3d_keras.contract import IMAGE_KEYS
 from pwoc3d_keras.training import augmentation as aug
 
 HEIGHT, WIDTH = 130, 70

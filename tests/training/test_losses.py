@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from keras import ops
 
-from pwoc3d_keras.constants import MULTISCALE_KEYS, SCENE_FLOW_KEY
+from pwoc3d_keras.contract import MULTISCALE_KEYS, PRED_SCENE_FLOW
 from pwoc3d_keras.training.losses import FineTuningLoss, MultiScaleLevelLoss, multiscale_loss
 
 pytestmark = pytest.mark.multibackend
@@ -200,8 +200,8 @@ def _tiny_model():
     """Dict outputs named like the network's: levels at 1/4 ... 1/64 of (64, 64)."""
     images = keras.Input((64, 64, 3))
     features = keras.layers.Conv2D(4, 3, strides=4, padding="same", name="level_2")(images)
-    upsampling = keras.layers.UpSampling2D(4, interpolation="bilinear", name=SCENE_FLOW_KEY)
-    outputs = {"level_2": features, SCENE_FLOW_KEY: upsampling(features)}
+    upsampling = keras.layers.UpSampling2D(4, interpolation="bilinear", name=PRED_SCENE_FLOW)
+    outputs = {"level_2": features, PRED_SCENE_FLOW: upsampling(features)}
     for level in (3, 4, 5, 6):
         features = keras.layers.Conv2D(4, 3, strides=2, padding="same", name=f"level_{level}")(features)
         outputs[f"level_{level}"] = features
@@ -215,7 +215,7 @@ def test_compile_and_fit_with_dict_losses(variant):
     images = rng.random((2, 64, 64, 3)).astype(np.float32)
     y_true = _targets(rng, size=(64, 64))
     # "scene_flow" has a target but no loss: Keras 3 accepts and ignores it.
-    targets = {key: y_true for key in (*MULTISCALE_KEYS, SCENE_FLOW_KEY)}
+    targets = {key: y_true for key in (*MULTISCALE_KEYS, PRED_SCENE_FLOW)}
     model = _tiny_model()
     losses, weights = multiscale_loss(variant)
     model.compile(keras.optimizers.Adam(1e-3), loss=losses, loss_weights=weights)

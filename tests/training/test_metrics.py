@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from keras import ops
 
-from pwoc3d_keras.constants import SCENE_FLOW_KEY
+from pwoc3d_keras.contract import PRED_SCENE_FLOW
 from pwoc3d_keras.training.losses import FineTuningLoss
 from pwoc3d_keras.training.metrics import EndPointError, OutlierRate, scene_flow_metrics
 
@@ -157,20 +157,20 @@ def test_compiled_metrics_on_the_scene_flow_output():
     # A second output without loss or metric, as the network's levels: Keras
     # then prefixes the metric names with the output's.
     outputs = {
-        SCENE_FLOW_KEY: keras.layers.Conv2D(4, 3, padding="same", name=SCENE_FLOW_KEY)(inputs),
+        PRED_SCENE_FLOW: keras.layers.Conv2D(4, 3, padding="same", name=PRED_SCENE_FLOW)(inputs),
         "level_2": keras.layers.Conv2D(4, 3, strides=4, padding="same", name="level_2")(inputs),
     }
     model = keras.Model(inputs, outputs)
     model.compile(
-        "adam", loss={SCENE_FLOW_KEY: FineTuningLoss()}, metrics={SCENE_FLOW_KEY: scene_flow_metrics(("all", "fg"))}
+        "adam", loss={PRED_SCENE_FLOW: FineTuningLoss()}, metrics={PRED_SCENE_FLOW: scene_flow_metrics(("all", "fg"))}
     )
     # With compiled metrics Keras 3.15 looks up a target for every output
     # (KeyError otherwise), even one without loss or metric, which ignores it.
-    targets = {SCENE_FLOW_KEY: y_true, "level_2": y_true}
+    targets = {PRED_SCENE_FLOW: y_true, "level_2": y_true}
     model.fit(images, targets, batch_size=2, epochs=1, verbose=0)
-    y_pred = model.predict(images, verbose=0)[SCENE_FLOW_KEY]
+    y_pred = model.predict(images, verbose=0)[PRED_SCENE_FLOW]
     results = model.evaluate(images, targets, batch_size=2, verbose=0, return_dict=True)
     epe_fl = _reference(y_true, y_pred, "Fl", "all", False)
     outliers_d1_fg = _reference(y_true, y_pred, "D1", "fg", True)
-    assert results[f"{SCENE_FLOW_KEY}_epe_fl"] == pytest.approx(epe_fl, rel=1e-4)
-    assert results[f"{SCENE_FLOW_KEY}_outliers_d1_fg"] == pytest.approx(outliers_d1_fg, abs=1e-3)
+    assert results[f"{PRED_SCENE_FLOW}_epe_fl"] == pytest.approx(epe_fl, rel=1e-4)
+    assert results[f"{PRED_SCENE_FLOW}_outliers_d1_fg"] == pytest.approx(outliers_d1_fg, abs=1e-3)

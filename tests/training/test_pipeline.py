@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import tensorflow as tf
 
-from pwoc3d_keras.constants import IMAGE_KEYS, MULTISCALE_KEYS, TARGET_CHANNELS
+from pwoc3d_keras.contract import IMAGE_KEYS, MULTISCALE_KEYS, TARGET_CHANNELS
 from pwoc3d_keras.training.pipeline import make_dataset
 
 

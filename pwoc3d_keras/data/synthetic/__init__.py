@@ -8,7 +8,7 @@ occlusion masks) follows exactly from the geometry. See `dataset.py` for the
 sample format and the disk layout, `scene.py` for the scene options.
 """
 
-from pwoc3d_keras.data.synthetic.dataset import SAMPLE_KEYS, SyntheticScenes, SyntheticScenesOnDisk
+from pwoc3d_keras.data.synthetic.dataset import SyntheticScenes, SyntheticScenesOnDisk
 from pwoc3d_keras.data.synthetic.scene import SceneOptions
 
-__all__ = ["SAMPLE_KEYS", "SceneOptions", "SyntheticScenes", "SyntheticScenesOnDisk"]
+__all__ = ["SceneOptions", "SyntheticScenes", "SyntheticScenesOnDisk"]

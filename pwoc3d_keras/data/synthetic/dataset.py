@@ -24,7 +24,16 @@ import pathlib
 
 import numpy as np
 
-from pwoc3d_keras.constants import IMAGE_KEYS
+from pwoc3d_keras.contract import (
+    GT_OBJECT_MAP,
+    GT_OCCLUSION,
+    GT_SCENE_FLOW,
+    GT_SCENE_FLOW_BACKWARD,
+    GT_VALID,
+    GT_VALID_BACKWARD,
+    IMAGE_KEYS,
+    SAMPLE_KEYS,
+)
 from pwoc3d_keras.data.synthetic import ground_truth, render
 from pwoc3d_keras.data.synthetic.scene import SceneOptions, random_scene, stereo_camera
 from pwoc3d_keras.errors import FormatError
@@ -32,29 +41,21 @@ from pwoc3d_keras.io.atomic import atomic_open
 from pwoc3d_keras.io.images import read_image, write_image
 from pwoc3d_keras.io.sfl import read_sfl, write_sfl
 
-SAMPLE_KEYS = IMAGE_KEYS + (
-    "scene_flow",
-    "valid",
-    "scene_flow_backward",
-    "valid_backward",
-    "object_map",
-    "occlusion",
-)
 MIN_SIZE = 64
 METADATA_FILE = "synthetic.json"
-_FLOW_FILES = {"scene_flow": "scene_flow.sfl", "scene_flow_backward": "scene_flow_backward.sfl"}
+_FLOW_FILES = {GT_SCENE_FLOW: "scene_flow.sfl", GT_SCENE_FLOW_BACKWARD: "scene_flow_backward.sfl"}
 
 
 def render_sample(scene):
-    """The sample dict (keys `SAMPLE_KEYS`, float32 arrays) of a scene."""
+    """The sample dict (every key of `contract.SAMPLE_KEYS`, float32 arrays) of a scene."""
     hits = {view: render.pixel_hits(scene, view) for view in IMAGE_KEYS}
     sample = {view: render.render(scene, view, hits[view]) for view in IMAGE_KEYS}
-    sample["scene_flow"] = ground_truth.scene_flow(scene, hits["left_t0"], "left_t1")
-    sample["scene_flow_backward"] = ground_truth.scene_flow(scene, hits["left_t1"], "left_t0")
-    sample["valid"] = np.ones_like(sample["scene_flow"])
-    sample["valid_backward"] = np.ones_like(sample["scene_flow_backward"])
-    sample["object_map"] = ground_truth.object_map(scene, hits["left_t0"])
-    sample["occlusion"] = ground_truth.occlusion(scene, hits["left_t0"])
+    sample[GT_SCENE_FLOW] = ground_truth.scene_flow(scene, hits["left_t0"], "left_t1")
+    sample[GT_SCENE_FLOW_BACKWARD] = ground_truth.scene_flow(scene, hits["left_t1"], "left_t0")
+    sample[GT_VALID] = np.ones_like(sample[GT_SCENE_FLOW])
+    sample[GT_VALID_BACKWARD] = np.ones_like(sample[GT_SCENE_FLOW_BACKWARD])
+    sample[GT_OBJECT_MAP] = ground_truth.object_map(scene, hits["left_t0"])
+    sample[GT_OCCLUSION] = ground_truth.occlusion(scene, hits["left_t0"])
     return {key: sample[key] for key in SAMPLE_KEYS}
 
 
@@ -67,8 +68,8 @@ class SyntheticScenes(collections.abc.Sequence):
         seed: sample i depends only on (seed, i).
         **scene_options: fields of `SceneOptions` (e.g. `illumination_change=0`).
 
-    A sample holds `SAMPLE_KEYS`: the four images float32 (height, width, 3) in
-    [0, 1]; `scene_flow` and `scene_flow_backward` float32 (height, width, 4)
+    A sample holds every key of `contract.SAMPLE_KEYS`: the four images float32
+    (height, width, 3) in [0, 1]; `scene_flow` and `scene_flow_backward` float32 (height, width, 4)
     u, v, d0, d1 in pixels, exact from the geometry for every pixel of left_t0
     (resp. left_t1); `valid`, `valid_backward` all ones; `object_map`
     (height, width) 1 on objects; `occlusion` (height, width, 3), 1 where the
@@ -161,24 +162,24 @@ class SyntheticScenesOnDisk(collections.abc.Sequence):
 def write_sample(folder, sample):
     """Write one sample's images, ground truth and masks into `folder`, each file atomically."""
     folder.mkdir(parents=True, exist_ok=True)
-    for key in IMAGE_KEYS + ("occlusion",):
+    for key in IMAGE_KEYS + (GT_OCCLUSION,):
         write_image(folder / f"{key}.png", sample[key])
-    write_image(folder / "object_map.png", sample["object_map"])
+    write_image(folder / "object_map.png", sample[GT_OBJECT_MAP])
     for key, filename in _FLOW_FILES.items():
         write_sfl(folder / filename, sample[key])
 
 
 def read_sample(folder, size):
     """Read what `write_sample` wrote into `folder`; `size` (height, width) is checked."""
-    sample = {key: read_image(folder / f"{key}.png") for key in IMAGE_KEYS + ("occlusion",)}
-    sample["object_map"] = read_image(folder / "object_map.png")[..., 0]
+    sample = {key: read_image(folder / f"{key}.png") for key in IMAGE_KEYS + (GT_OCCLUSION,)}
+    sample[GT_OBJECT_MAP] = read_image(folder / "object_map.png")[..., 0]
     for key, filename in _FLOW_FILES.items():
         sample[key] = read_sfl(folder / filename)
     for key, array in sample.items():
         if array.shape[:2] != tuple(size):
             raise FormatError(f"{folder}: {key} has size {array.shape[:2]}, expected {tuple(size)}")
-    sample["valid"] = np.ones_like(sample["scene_flow"])
-    sample["valid_backward"] = np.ones_like(sample["scene_flow_backward"])
+    sample[GT_VALID] = np.ones_like(sample[GT_SCENE_FLOW])
+    sample[GT_VALID_BACKWARD] = np.ones_like(sample[GT_SCENE_FLOW_BACKWARD])
     return {key: sample[key] for key in SAMPLE_KEYS}
 
 

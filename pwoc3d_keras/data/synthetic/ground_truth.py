@@ -7,6 +7,7 @@ it gives the flow and the disparities without any image matching.
 
 import numpy as np
 
+from pwoc3d_keras.contract import OCCLUSION_VIEWS
 from pwoc3d_keras.data.synthetic.render import cast_rays
 from pwoc3d_keras.data.synthetic.scene import time_of
 
@@ -74,7 +75,7 @@ def visibility(scene, hits, view):
     return (ahead & scene.camera.contains(x, y) & same).astype(np.float32)
 
 
-def occlusion(scene, hits, views=("right_t0", "left_t1", "right_t1")):
+def occlusion(scene, hits, views=OCCLUSION_VIEWS):
     """Visibility masks (height, width, len(views)) of the pixels of left t (`hits`) in `views`."""
     camera = scene.camera
     masks = np.stack([visibility(scene, hits, view) for view in views], axis=-1)

@@ -10,7 +10,7 @@ import dataclasses
 
 import numpy as np
 
-from pwoc3d_keras.constants import IMAGE_KEYS
+from pwoc3d_keras.contract import IMAGE_KEYS
 from pwoc3d_keras.data.synthetic.geometry import Pose, StereoCamera, rotation_matrix
 from pwoc3d_keras.data.synthetic.surfaces import (
     ConvexPolygon,
