@@ -21,7 +21,7 @@ import argparse
 import keras
 import numpy as np
 
-from pwoc3d_keras.constants import FLOW_SCALE
+from pwoc3d_keras.constants import ESTIMATE_SCALE
 from pwoc3d_keras.contract import IMAGE_KEYS
 from pwoc3d_keras.data.synthetic import SyntheticScenes
 from pwoc3d_keras.models import PWOC3DConfig, PWOC3DLayer, load_pwoc3d
@@ -43,7 +43,7 @@ def build_moving_object_model(config=None, trainable_pwoc3d=False, weights=None)
     pwoc3d.trainable = trainable_pwoc3d
     scene_flow = pwoc3d(inputs)
     # The network's own unit (pixels / 20) keeps the head's inputs near 1.
-    x = keras.layers.Rescaling(1.0 / FLOW_SCALE, name="flow_units")(scene_flow)
+    x = keras.layers.Rescaling(1.0 / ESTIMATE_SCALE, name="flow_units")(scene_flow)
     x = keras.layers.Conv2D(16, 3, padding="same", activation="relu", name="head_conv1")(x)
     x = keras.layers.Conv2D(16, 3, padding="same", activation="relu", name="head_conv2")(x)
     probability = keras.layers.Conv2D(1, 1, activation="sigmoid", name="moving_object")(x)

@@ -3,14 +3,28 @@
 The names that key samples, outputs and targets are in `contract.py`.
 """
 
+# The network's variants, from the simplest to the paper's model (see `models.config`).
+VARIANTS = ("basic", "fpn", "full")
+
 # Pyramid levels of the coarse-to-fine estimation, from coarsest to finest.
 PYRAMID_LEVELS = (6, 5, 4, 3, 2)
+# Six stride-2 stages: the network runs at a multiple of 2**6, and its coarsest
+# level must hold at least one pixel, so this is also the smallest input side.
+SIZE_MULTIPLE = 64
 
 # Flow larger than this in |u| or |v| marks "unknown" (the .sfl / Middlebury convention).
 UNKNOWN_FLOW_THRESHOLD = 1e9
 
-# Internal estimates are in full-resolution pixels divided by this factor.
-FLOW_SCALE = 20.0
+# Internal estimates (the levels' outputs, the warps' inputs) are in
+# full-resolution pixels divided by this factor.
+ESTIMATE_SCALE = 20.0
+
+# The KITTI components of scene flow: d0, d1, the optical flow, all four.
+KITTI_COMPONENTS = ("D1", "D2", "Fl", "SF")
+# A KITTI outlier: an error above OUTLIER_PIXELS and above OUTLIER_FRACTION of
+# the ground truth's magnitude.
+OUTLIER_PIXELS = 3.0
+OUTLIER_FRACTION = 0.05
 
 # Mean pixels (RGB) of the authors' training sets.
 MEAN_PIXELS = {

@@ -2,12 +2,10 @@
 
 from pwoc3d_keras.cli import EXIT_OK
 
-DATASETS = ("kitti", "flyingthings3d", "spring", "synthetic")
-# The held-out synthetic set of `pwoc3d train`: its size and image size.
-SYNTHETIC_SAMPLES = 16
-
 
 def add_parser(subparsers):
+    from pwoc3d_keras.training.sources import EVALUATION_DATASETS
+
     parser = subparsers.add_parser(
         "evaluate",
         help="score weights on a dataset split next to the zero-motion estimate",
@@ -21,7 +19,7 @@ def add_parser(subparsers):
     )
     parser.add_argument("weights", help="weights: .keras, .weights.h5, an authors' checkpoint, or a name "
                                         "of the published weights (kitti, ft3d; see 'pwoc3d weights')")
-    parser.add_argument("--dataset", required=True, choices=DATASETS, help="dataset to score on")
+    parser.add_argument("--dataset", required=True, choices=EVALUATION_DATASETS, help="dataset to score on")
     parser.add_argument("--data-root", help="the dataset's folder (not needed for synthetic)")
     parser.add_argument("--split", default="val", help="split (default %(default)s: the authors' validation split)")
     parser.add_argument("--ground-truth", default="occ", choices=("occ", "noc"),
@@ -34,15 +32,12 @@ def run(args):
     from pwoc3d_keras.errors import PWOC3DError
     from pwoc3d_keras.models import load_pwoc3d
     from pwoc3d_keras.training.evaluation import format_table
-    from pwoc3d_keras.training.presets import PRESETS
     from pwoc3d_keras.training.scoring import score
     from pwoc3d_keras.training.sources import dataset_split
 
     if args.limit is not None and args.limit < 1:
         raise PWOC3DError(f"--limit must be >= 1, got {args.limit}")
-    height, width = PRESETS["synthetic"].frame_size
-    source = dataset_split(args.dataset, args.split, args.data_root, args.ground_truth,
-                           synthetic_shape=(SYNTHETIC_SAMPLES, height, width))
+    source = dataset_split(args.dataset, args.split, args.data_root, args.ground_truth)
     model = load_pwoc3d(args.weights)
     frames = len(source) if args.limit is None else min(args.limit, len(source))
     print(f"scoring {args.weights} on {args.dataset} {args.split} ({frames} frames)")

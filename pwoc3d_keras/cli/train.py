@@ -9,7 +9,8 @@ PICTURE_FOLDER = "pictures"
 
 
 def add_parser(subparsers):
-    from pwoc3d_keras.training.presets import PRESETS
+    from pwoc3d_keras.constants import VARIANTS
+    from pwoc3d_keras.training.presets import LOSSES, PRESETS
 
     synthetic = PRESETS["synthetic"]
     parser = subparsers.add_parser(
@@ -34,9 +35,9 @@ def add_parser(subparsers):
     parser.add_argument("--steps-per-epoch", type=int, help="steps per epoch (default: the preset's, or one pass)")
     parser.add_argument("--batch-size", type=int, help="batch size (default: the preset's)")
     parser.add_argument("--weights", help="initial weights: .keras, .weights.h5 or an authors' checkpoint")
-    parser.add_argument("--variant", default="full", choices=("full", "fpn", "basic"),
+    parser.add_argument("--variant", default="full", choices=VARIANTS,
                         help="network variant (default %(default)s)")
-    parser.add_argument("--loss", choices=("authors", "paper", "fine_tuning"),
+    parser.add_argument("--loss", choices=LOSSES,
                         help="loss: the authors' or the paper's multi-scale weights, or the fine-tuning loss "
                              "(default: the preset's)")
     parser.add_argument("--staged", action="store_true",

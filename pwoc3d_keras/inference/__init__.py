@@ -11,7 +11,6 @@ In a notebook:
 """
 
 from pwoc3d_keras.inference.inputs import (
-    MIN_SIZE,
     ImageSamples,
     SampleFiles,
     check_samples,
@@ -29,7 +28,6 @@ from pwoc3d_keras.inference.outputs import (
 from pwoc3d_keras.inference.predictor import Predictor, predict_scene_flow, size_batches
 
 __all__ = [
-    "MIN_SIZE",
     "ImageSamples",
     "OutputOptions",
     "Predictor",

@@ -22,12 +22,11 @@ import re
 from collections.abc import Sequence
 from typing import NamedTuple
 
+from pwoc3d_keras.constants import SIZE_MULTIPLE
 from pwoc3d_keras.contract import IMAGE_KEYS
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.io.images import read_image
 
-# The network's coarsest level (1/64) must hold at least one pixel.
-MIN_SIZE = 64
 _KITTI_SPLITS = ("training", "testing")
 _KITTI_FRAME = re.compile(r"^(\d{6})_10\.png$")
 
@@ -65,7 +64,7 @@ def check_samples(samples):
 
     Raises FileNotFoundError or FormatError naming a missing or undecodable
     file, and PWOC3DError naming the sample, files and shapes when the four
-    images differ in size or are smaller than `MIN_SIZE`.
+    images differ in size or are smaller than `constants.SIZE_MULTIPLE`.
     """
     shapes = {}
     sizes = []
@@ -78,10 +77,10 @@ def check_samples(samples):
             listing = ", ".join(f"{key} {sample.paths[key]} {shape}" for key, shape in sample_shapes.items())
             raise PWOC3DError(f"sample {sample.name}: the four images differ in size: {listing}")
         height, width = sample_shapes[IMAGE_KEYS[0]]
-        if height < MIN_SIZE or width < MIN_SIZE:
+        if height < SIZE_MULTIPLE or width < SIZE_MULTIPLE:
             raise PWOC3DError(
                 f"sample {sample.name}: images of {height}x{width} pixels ({sample.paths[IMAGE_KEYS[0]]}); "
-                f"PWOC-3D needs at least {MIN_SIZE}x{MIN_SIZE}"
+                f"PWOC-3D needs at least {SIZE_MULTIPLE}x{SIZE_MULTIPLE}"
             )
         sizes.append((height, width))
     return sizes

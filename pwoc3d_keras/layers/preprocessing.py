@@ -3,11 +3,8 @@
 import keras
 from keras import ops
 
-from pwoc3d_keras.constants import FLOW_SCALE
+from pwoc3d_keras.constants import ESTIMATE_SCALE, SIZE_MULTIPLE
 from pwoc3d_keras.contract import IMAGE_KEYS
-
-# Six stride-2 stages: the network runs at a multiple of 2**6.
-SIZE_MULTIPLE = 64
 
 
 def network_size(height, width):
@@ -160,13 +157,13 @@ class Postprocessing(keras.layers.Layer):
         out_shape = ops.shape(reference)
         height, width = out_shape[1], out_shape[2]
         resized = resize_bilinear(estimate, (height, width))
-        scale = FLOW_SCALE
+        scale = ESTIMATE_SCALE
         if self.rescale:
             in_shape = ops.shape(estimate)
             # The estimate is at 1/4 of the network size (pyramid level 2).
             sx = ops.cast(width, "float32") / ops.cast(in_shape[2] * 4, "float32")
             sy = ops.cast(height, "float32") / ops.cast(in_shape[1] * 4, "float32")
-            scale = ops.stack([sx, sy, sx, sx]) * FLOW_SCALE
+            scale = ops.stack([sx, sy, sx, sx]) * ESTIMATE_SCALE
         return resized * scale
 
     def compute_output_shape(self, input_shape):

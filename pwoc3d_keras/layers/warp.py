@@ -3,7 +3,7 @@
 import keras
 from keras import ops
 
-from pwoc3d_keras.constants import FLOW_SCALE
+from pwoc3d_keras.constants import ESTIMATE_SCALE
 
 
 def bilinear_warp(image, dx, dy):
@@ -86,7 +86,7 @@ class SceneFlowWarp(keras.layers.Layer):
 
     def call(self, inputs):
         features, estimate = inputs
-        scale = FLOW_SCALE / 2.0**self.level
+        scale = ESTIMATE_SCALE / 2.0**self.level
         u, v, d0, d1 = (estimate[..., i] * scale for i in range(4))
         if self.mode == "disparity":
             dx, dy = -d0, ops.zeros_like(d0)

@@ -2,9 +2,7 @@
 
 import dataclasses
 
-from pwoc3d_keras.constants import MEAN_PIXELS
-
-VARIANTS = ("basic", "fpn", "full")
+from pwoc3d_keras.constants import MEAN_PIXELS, VARIANTS
 
 
 @dataclasses.dataclass(frozen=True)

@@ -7,6 +7,7 @@ import zipfile
 import h5py
 import keras
 
+from pwoc3d_keras.constants import VARIANTS
 from pwoc3d_keras.errors import CheckpointError, FormatError, PWOC3DError
 from pwoc3d_keras.models.checkpoint import (
     assign_checkpoint,
@@ -65,11 +66,11 @@ def _model_for_weights(path):
 
     Keras weight files address layers by class and position, not by name,
     so the variant is recognised by the number of arrays; variants are tried
-    from the most common one.
+    from the most common one, the full model (the last of `VARIANTS`).
     """
     count = _count_arrays(path)
     counts = {}
-    for variant in ("full", "fpn", "basic"):
+    for variant in reversed(VARIANTS):
         model = PWOC3D(PWOC3DConfig(variant=variant))
         counts[variant] = len(model.weights)
         if counts[variant] == count:

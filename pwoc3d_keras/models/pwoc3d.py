@@ -18,21 +18,25 @@ from pwoc3d_keras.models.feature_pyramid import feature_pyramid_network
 from pwoc3d_keras.models.occlusion_estimator import occlusion_estimator
 from pwoc3d_keras.models.scene_flow_estimator import scene_flow_estimator
 
-PYRAMID_CHANNELS = {6: 196, 5: 128, 4: 96, 3: 64, 2: 32}
 # The three images warped towards left t and their warp modes, in the order of
 # every concatenation (and of the occlusion output's channels).
 WARPED = tuple(zip(OCCLUSION_VIEWS, ("disparity", "flow", "cross")))
 
 
-def _estimator_channels(level, search_range):
+def _estimator_channels(level, feature_channels, search_range):
+    """Input channels of a level's scene flow estimator: the three cost volumes
+    (2r + 1, (2r + 1)^2, (2r + 1)^2), the features of left t, and below level 6
+    the upsampled estimate and features (4 + 4)."""
     window = 2 * search_range + 1
     up = 0 if level == 6 else 8
-    return window + 2 * window**2 + PYRAMID_CHANNELS[level] + up
+    return window + 2 * window**2 + feature_channels + up
 
 
-def _occlusion_channels(level):
+def _occlusion_channels(level, feature_channels):
+    """Input channels of a level's occlusion estimator: the features of left t and
+    the warped map, and below level 6 the upsampled features and mask (1 + 1)."""
     up = 0 if level == 6 else 2
-    return 2 * PYRAMID_CHANNELS[level] + up
+    return 2 * feature_channels + up
 
 
 def _pyramid_level(config, level, features, estimate, occlusion_up, estimators):
@@ -94,13 +98,14 @@ def build_graph(config):
     )
     tower = feature_pyramid_network(config.feature_pyramid)
     pyramids = {key: tower(image) for key, image in zip(IMAGE_KEYS, images)}
+    feature_channels = {level: output.shape[-1] for level, output in zip(PYRAMID_LEVELS, tower.outputs)}
     estimators = {
         "scene_flow": {
-            level: scene_flow_estimator(level, _estimator_channels(level, config.search_range))
+            level: scene_flow_estimator(level, _estimator_channels(level, feature_channels[level], config.search_range))
             for level in PYRAMID_LEVELS
         },
         "occlusion": {
-            level: occlusion_estimator(level, _occlusion_channels(level))
+            level: occlusion_estimator(level, _occlusion_channels(level, feature_channels[level]))
             for level in PYRAMID_LEVELS
         } if config.occlusion else {},
     }

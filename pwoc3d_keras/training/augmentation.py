@@ -15,6 +15,7 @@ A sample is a dict of float32 tensors keyed as in `contract.py`: the four images
 
 import tensorflow as tf
 
+from pwoc3d_keras.constants import SIZE_MULTIPLE
 from pwoc3d_keras.contract import (
     BACKWARD_KEYS,
     FORWARD_KEYS,
@@ -24,7 +25,6 @@ from pwoc3d_keras.contract import (
     LEFT_T0_ONLY_KEYS,
 )
 
-CROP_MULTIPLE = 64
 FLOW_KEYS = (GT_SCENE_FLOW, GT_SCENE_FLOW_BACKWARD)
 
 _NOISE_SIGMA_RANGE = (0.0, 0.04)
@@ -103,9 +103,9 @@ def _check_crop_size(crop_size):
     if len(crop_size) != 2:
         raise ValueError(f"crop_size {crop_size!r} must be (height, width)")
     for name, value in zip(("height", "width"), crop_size):
-        if not isinstance(value, int) or value <= 0 or value % CROP_MULTIPLE:
+        if not isinstance(value, int) or value <= 0 or value % SIZE_MULTIPLE:
             raise ValueError(
-                f"crop_size {tuple(crop_size)}: {name} {value!r} is not a positive multiple of {CROP_MULTIPLE}"
+                f"crop_size {tuple(crop_size)}: {name} {value!r} is not a positive multiple of {SIZE_MULTIPLE}"
             )
 
 

@@ -13,15 +13,13 @@ import math
 
 import numpy as np
 
-COMPONENTS = ("D1", "D2", "Fl", "SF")
-OUTLIER_PIXELS = 3.0
-OUTLIER_FRACTION = 0.05
+from pwoc3d_keras.constants import KITTI_COMPONENTS, OUTLIER_FRACTION, OUTLIER_PIXELS
 
-_EPE_COLUMNS = tuple((f"epe_{c.lower()}", f"EPE {c}") for c in COMPONENTS)
+_EPE_COLUMNS = tuple((f"epe_{c.lower()}", f"EPE {c}") for c in KITTI_COMPONENTS)
 _OUTLIER_COLUMNS = tuple(
     (f"outliers_{c.lower()}{suffix}", f"{c}{label} %")
     for suffix, label in (("", ""), ("_bg", "-bg"), ("_fg", "-fg"))
-    for c in COMPONENTS
+    for c in KITTI_COMPONENTS
 )
 
 

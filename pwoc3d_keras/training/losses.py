@@ -10,7 +10,7 @@ returns one value per sample; Keras' default reduction
 import keras
 from keras import ops
 
-from pwoc3d_keras.constants import FLOW_SCALE
+from pwoc3d_keras.constants import ESTIMATE_SCALE
 from pwoc3d_keras.contract import MULTISCALE_KEYS, TARGET_CHANNELS, unpack_target
 from pwoc3d_keras.layers.preprocessing import resize_bilinear
 
@@ -100,7 +100,7 @@ class MultiScaleLevelLoss(keras.losses.Loss):
     def call(self, y_true, y_pred):
         _check_target(y_true, self.name)
         _check_estimate(y_pred, self.name)
-        gt = _resize_to(unpack_target(y_true).scene_flow, y_pred) / FLOW_SCALE
+        gt = _resize_to(unpack_target(y_true).scene_flow, y_pred) / ESTIMATE_SCALE
         norms = _safe_norm(gt - y_pred)
         if self.pixel_reduction == "mean":
             return ops.mean(norms, axis=(1, 2))
@@ -164,6 +164,6 @@ class FineTuningLoss(keras.losses.Loss):
         prediction = _resize_to(y_pred, y_true)
         target = unpack_target(y_true)
         mask = ops.prod(target.valid, axis=-1)
-        absolute = ops.sum(ops.abs(target.scene_flow - prediction), axis=-1) / FLOW_SCALE
+        absolute = ops.sum(ops.abs(target.scene_flow - prediction), axis=-1) / ESTIMATE_SCALE
         robust = ops.power(absolute + ROBUST_EPSILON, ROBUST_EXPONENT)
         return ops.divide_no_nan(ops.sum(robust * mask, axis=(1, 2)), ops.sum(mask, axis=(1, 2)))

@@ -21,12 +21,10 @@ while no pixel was valid.
 import keras
 from keras import ops
 
+from pwoc3d_keras.constants import KITTI_COMPONENTS, OUTLIER_FRACTION, OUTLIER_PIXELS
 from pwoc3d_keras.contract import TARGET_CHANNELS, unpack_target
 
-COMPONENTS = ("D1", "D2", "Fl", "SF")
 REGIONS = ("all", "bg", "fg")
-OUTLIER_PIXELS = 3.0
-OUTLIER_FRACTION = 0.05
 
 
 def _norm(x):
@@ -87,8 +85,8 @@ class _ValidPixelMean(keras.metrics.Metric):
     prefix = None
 
     def __init__(self, component, region="all", name=None, dtype=None):
-        if component not in COMPONENTS:
-            raise ValueError(f"unknown component {component!r}; choose one of {COMPONENTS}")
+        if component not in KITTI_COMPONENTS:
+            raise ValueError(f"unknown component {component!r}; choose one of {KITTI_COMPONENTS}")
         if region not in REGIONS:
             raise ValueError(f"unknown region {region!r}; choose one of {REGIONS}")
         if name is None:
@@ -155,5 +153,5 @@ def scene_flow_metrics(regions=("all",)):
     suffixed "_bg" / "_fg" for those regions), for
     `model.compile(metrics={PRED_SCENE_FLOW: scene_flow_metrics(...)})`.
     """
-    end_point_errors = [EndPointError(c) for c in COMPONENTS]
-    return end_point_errors + [OutlierRate(c, region) for region in regions for c in COMPONENTS]
+    end_point_errors = [EndPointError(c) for c in KITTI_COMPONENTS]
+    return end_point_errors + [OutlierRate(c, region) for region in regions for c in KITTI_COMPONENTS]

@@ -3,6 +3,7 @@
 import os
 
 from pwoc3d_keras.errors import PWOC3DError
+from pwoc3d_keras.training.presets import PRESETS
 
 # The held-out synthetic scenes: one seed that no training run uses, so that
 # every run (and `pwoc3d evaluate --dataset synthetic`) scores the same samples.
@@ -10,7 +11,7 @@ SYNTHETIC_VALIDATION_SEED = 1_000_000
 EVALUATION_DATASETS = ("kitti", "flyingthings3d", "spring", "synthetic")
 
 
-def dataset_split(dataset, split, data_root=None, ground_truth="occ", synthetic_shape=(16, 128, 256), seed=0):
+def dataset_split(dataset, split, data_root=None, ground_truth="occ", synthetic_shape=None, seed=0):
     """The sequence of one split of `dataset`.
 
     Args:
@@ -20,7 +21,9 @@ def dataset_split(dataset, split, data_root=None, ground_truth="occ", synthetic_
             scenes of `seed`.
         data_root: the dataset's folder (as its reader expects); unused for "synthetic".
         ground_truth: KITTI only, "occ" or "noc".
-        synthetic_shape: synthetic only, (number of samples, height, width).
+        synthetic_shape: synthetic only, (number of samples, height, width); by
+            default the held-out set of the "synthetic" recipe (its validation
+            size and frame size), which `pwoc3d evaluate` scores.
         seed: synthetic training scenes' seed.
 
     Raises:
@@ -35,6 +38,9 @@ def dataset_split(dataset, split, data_root=None, ground_truth="occ", synthetic_
             raise PWOC3DError(f"unknown synthetic split {split!r}; expected 'train' or 'val'")
         if split == "train" and seed == SYNTHETIC_VALIDATION_SEED:
             raise PWOC3DError(f"seed {seed} is the held-out synthetic scenes' seed; choose another")
+        if synthetic_shape is None:
+            recipe = PRESETS["synthetic"]
+            synthetic_shape = (recipe.synthetic_size[1], *recipe.frame_size)
         num_samples, height, width = synthetic_shape
         split_seed = SYNTHETIC_VALIDATION_SEED if split == "val" else seed
         return SyntheticScenes(num_samples, height, width, seed=split_seed)

@@ -20,6 +20,7 @@ import os
 
 import keras
 
+from pwoc3d_keras.constants import VARIANTS
 from pwoc3d_keras.contract import PRED_SCENE_FLOW
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.io.atomic import check_output_folder
@@ -144,7 +145,7 @@ def train(
             or a `TrainingPreset`.
         output_dir: the run's folder (layout in `callbacks.py`).
         data_root: the dataset's folder (not needed for "synthetic").
-        variant: "full", "fpn" or "basic".
+        variant: one of `constants.VARIANTS`.
         weights: initial weights, anything `load_pwoc3d` reads; required by
             presets that fine-tune (`preset.pretrained`).
         epochs, steps_per_epoch, batch_size, loss: override the preset's
@@ -177,8 +178,8 @@ def train(
         recipe = dataclasses.replace(preset, **overrides)
     else:
         recipe = get_preset(preset, **overrides)
-    if variant not in ("full", "fpn", "basic"):
-        raise PWOC3DError(f"unknown variant {variant!r}; choose 'full', 'fpn' or 'basic'")
+    if variant not in VARIANTS:
+        raise PWOC3DError(f"unknown variant {variant!r}; choose one of {VARIANTS}")
     if staged and variant != "full":
         raise PWOC3DError(f"a staged start ends with the 'full' variant; got variant {variant!r}")
     if staged and recipe.epochs < 2:

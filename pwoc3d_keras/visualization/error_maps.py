@@ -16,6 +16,7 @@ inliers blue and invalid pixels black.
 
 import numpy as np
 
+from pwoc3d_keras.constants import OUTLIER_FRACTION, OUTLIER_PIXELS
 from pwoc3d_keras.visualization import _checks
 
 # Lower bound of each bin of n, and its RGB colour (KITTI devkit `LC` table).
@@ -37,8 +38,6 @@ _LOG_BIN_COLORS = np.array(
 )
 INLIER_COLOR = (69, 117, 180)
 OUTLIER_COLOR = (215, 48, 39)
-OUTLIER_PIXELS = 3.0
-OUTLIER_FRACTION = 0.05
 
 
 def flow_error_image(flow, gt_flow, valid, dilate=False):
@@ -83,7 +82,7 @@ def error_to_color(error, magnitude, valid, dilate=False):
     """Colour errors `(height, width)` with the devkit's log table (see module docstring)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         # fmin drops the NaN of 0 / 0, so a zero error on zero motion is n = 0.
-        normalised = np.fmin(error / 3.0, 20.0 * error / magnitude)
+        normalised = np.fmin(error / OUTLIER_PIXELS, (1.0 / OUTLIER_FRACTION) * error / magnitude)
     bins = np.searchsorted(_LOG_BIN_STARTS, np.where(valid, normalised, 0.0), side="right") - 1
     colors = np.where(valid[..., None], _LOG_BIN_COLORS[bins], 0).astype(np.uint8)
     return _dilate_valid(colors, valid) if dilate else colors

@@ -11,7 +11,7 @@ import pytest
 from keras import ops
 
 from backend_gradients import central_differences, gradient
-from pwoc3d_keras.constants import FLOW_SCALE
+from pwoc3d_keras.constants import ESTIMATE_SCALE
 from pwoc3d_keras.layers.warp import SceneFlowWarp, bilinear_warp
 from round_trip import assert_layer_round_trips
 
@@ -102,7 +102,7 @@ def test_scene_flow_warp_samples_where_its_mode_says(mode, level):
     features = rng.random((BATCH, HEIGHT, WIDTH, 5), dtype=np.float32)
     # Level pixels on remap's grid; the estimate is in full-resolution pixels / 20.
     level_pixels = rng.integers(-6 * 32, 6 * 32, size=(BATCH, HEIGHT, WIDTH, 4)) * REMAP_STEP
-    estimate = (level_pixels * 2.0**level / FLOW_SCALE).astype(np.float32)
+    estimate = (level_pixels * 2.0**level / ESTIMATE_SCALE).astype(np.float32)
     inputs = [ops.convert_to_tensor(features), ops.convert_to_tensor(estimate)]
     warped = ops.convert_to_numpy(SceneFlowWarp(mode, level)(inputs))
     dx, dy = SAMPLING_OFFSETS[mode](*np.moveaxis(level_pixels, -1, 0))

@@ -24,6 +24,7 @@ import pathlib
 
 import numpy as np
 
+from pwoc3d_keras.constants import SIZE_MULTIPLE
 from pwoc3d_keras.contract import (
     GT_OBJECT_MAP,
     GT_OCCLUSION,
@@ -41,7 +42,6 @@ from pwoc3d_keras.io.atomic import atomic_open
 from pwoc3d_keras.io.images import read_image, write_image
 from pwoc3d_keras.io.sfl import read_sfl, write_sfl
 
-MIN_SIZE = 64
 METADATA_FILE = "synthetic.json"
 _FLOW_FILES = {GT_SCENE_FLOW: "scene_flow.sfl", GT_SCENE_FLOW_BACKWARD: "scene_flow_backward.sfl"}
 
@@ -85,8 +85,8 @@ class SyntheticScenes(collections.abc.Sequence):
             raise ValueError(f"num_samples must be >= 0, got {num_samples}")
         if operator.index(seed) < 0:
             raise ValueError(f"seed must be >= 0, got {seed}")
-        if height < MIN_SIZE or width < MIN_SIZE:
-            raise ValueError(f"image size must be at least {MIN_SIZE}x{MIN_SIZE}, got {height}x{width}")
+        if height < SIZE_MULTIPLE or width < SIZE_MULTIPLE:
+            raise ValueError(f"image size must be at least {SIZE_MULTIPLE}x{SIZE_MULTIPLE}, got {height}x{width}")
         self.height, self.width, self.seed = int(height), int(width), int(seed)
         self.options = _scene_options(scene_options)
         self._camera = stereo_camera(self.height, self.width, self.options)
