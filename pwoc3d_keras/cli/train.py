@@ -58,14 +58,14 @@ def _budget_seconds(args, preset):
 
 
 def _save_pictures(model, sample, folder):
-    from pwoc3d_keras.contract import GT_SCENE_FLOW, GT_VALID, IMAGE_KEYS, PRED_OCCLUSION, PRED_SCENE_FLOW
+    from pwoc3d_keras.contract import GT_SCENE_FLOW, GT_VALID, PRED_OCCLUSION, PRED_SCENE_FLOW
+    from pwoc3d_keras.inference.predictor import Predictor
     from pwoc3d_keras.visualization import save_visualization
 
-    inputs = {key: sample[key][None] for key in IMAGE_KEYS}
-    outputs = model.predict_on_batch(inputs)
-    occlusion = outputs[PRED_OCCLUSION][0] if PRED_OCCLUSION in outputs else None
-    return save_visualization(folder, "val_000", sample, outputs[PRED_SCENE_FLOW][0], occlusion=occlusion,
-                              ground_truth=sample[GT_SCENE_FLOW], valid=sample[GT_VALID])
+    result = Predictor(model).predict_batch([sample])[0]
+    return save_visualization(folder, "val_000", sample, result[PRED_SCENE_FLOW],
+                              occlusion=result.get(PRED_OCCLUSION), ground_truth=sample[GT_SCENE_FLOW],
+                              valid=sample[GT_VALID])
 
 
 def run(args):

@@ -11,7 +11,6 @@ from pwoc3d_keras.layers import (
     Preprocessing,
     SceneFlowWarp,
 )
-from pwoc3d_keras.layers.preprocessing import check_images
 from pwoc3d_keras.models.config import PWOC3DConfig
 from pwoc3d_keras.models.context_network import context_network
 from pwoc3d_keras.models.feature_pyramid import feature_pyramid_network
@@ -171,15 +170,15 @@ class PWOC3D(keras.Model):
         inputs, outputs = build_graph(config)
         kwargs.setdefault("name", f"pwoc3d_{config.variant}")
         super().__init__(inputs=inputs, outputs=outputs, **kwargs)
+        # The images are checked once, by `Preprocessing`, whose errors name the
+        # image at fault; Keras' own input check would come first, with messages
+        # that vary between Keras versions.
+        self.input_spec = None
         self.pwoc3d_config = config
 
     def __call__(self, inputs, *args, **kwargs):
-        # Before Keras' own input checks (whose messages vary between Keras
-        # versions), so that bad images get ours, and a list is keyed in
-        # IMAGE_KEYS order rather than Keras' sorted-key order.
-        images = as_image_dict(inputs)
-        check_images([images[key] for key in IMAGE_KEYS])
-        return super().__call__(images, *args, **kwargs)
+        # A list is keyed in IMAGE_KEYS order rather than Keras' sorted-key order.
+        return super().__call__(as_image_dict(inputs), *args, **kwargs)
 
     def get_config(self):
         return {"config": self.pwoc3d_config.to_dict(), "name": self.name, "trainable": self.trainable}

@@ -3,17 +3,12 @@
 import numpy as np
 import keras
 
-from pwoc3d_keras.contract import GT_OBJECT_MAP, GT_SCENE_FLOW, GT_VALID, IMAGE_KEYS, PRED_SCENE_FLOW
+from pwoc3d_keras.contract import GT_OBJECT_MAP, GT_SCENE_FLOW, GT_VALID, PRED_SCENE_FLOW
+from pwoc3d_keras.inference.predictor import Predictor
 from pwoc3d_keras.training.evaluation import SceneFlowEvaluator
 
 MODEL_ROW = "PWOC-3D"
 ZERO_ROW = "zero motion"
-
-
-def predict_sample(model, sample):
-    """The model's "scene_flow" (height, width, 4) for one sample dict, at batch 1."""
-    inputs = {key: np.asarray(sample[key], np.float32)[np.newaxis] for key in IMAGE_KEYS}
-    return np.asarray(model.predict_on_batch(inputs)[PRED_SCENE_FLOW][0])
 
 
 def score(model, source, limit=None, methods=None, verbose=1):
@@ -36,7 +31,8 @@ def score(model, source, limit=None, methods=None, verbose=1):
         raise ValueError(f"the samples carry no ground truth (keys {tuple(source.sample_keys)}); choose a split with it")
     estimators = {}
     if model is not None:
-        estimators[MODEL_ROW] = lambda sample: predict_sample(model, sample)
+        predictor = Predictor(model)
+        estimators[MODEL_ROW] = lambda sample: predictor.predict_batch([sample])[0][PRED_SCENE_FLOW]
     estimators.update(methods or {})
     estimators[ZERO_ROW] = lambda sample: np.zeros_like(sample[GT_SCENE_FLOW])
     evaluators = {name: SceneFlowEvaluator() for name in estimators}
