@@ -1,9 +1,11 @@
 """The PWOC-3D network as a functional Keras model."""
 
+from typing import NamedTuple
+
 import keras
 
 from pwoc3d_keras.constants import PYRAMID_LEVELS
-from pwoc3d_keras.contract import IMAGE_KEYS, OCCLUSION_VIEWS, PRED_OCCLUSION, PRED_SCENE_FLOW
+from pwoc3d_keras.contract import IMAGE_KEYS, MULTISCALE_KEYS, OCCLUSION_VIEWS, PRED_OCCLUSION, PRED_SCENE_FLOW
 from pwoc3d_keras.layers import (
     CostVolume,
     OcclusionMask,
@@ -22,53 +24,99 @@ from pwoc3d_keras.models.scene_flow_estimator import scene_flow_estimator
 WARPED = tuple(zip(OCCLUSION_VIEWS, ("disparity", "flow", "cross")))
 
 
+class SceneFlowStep(NamedTuple):
+    """What a level's scene flow estimator hands on.
+
+    estimate: (batch, h, w, 4) u, v, d0, d1 in pixels / 20.
+    features: (batch, h, w, 32), the estimator's last features; level 2 only,
+        for the context network.
+    upsampled: above level 2, `(up_flow, up_feature)`, each (batch, 2h, 2w, 4),
+        for the level below: up_flow drives its warps, both enter its estimator.
+    """
+
+    estimate: object
+    features: object = None
+    upsampled: tuple | None = None
+
+
+class OcclusionStep(NamedTuple):
+    """What a level's occlusion estimator hands on for one warped map.
+
+    mask: (batch, h, w, 1) soft visibility, 1 = visible.
+    upsampled: above level 2, `(up_feat, up_mask)`, each (batch, 2h, 2w, 1),
+        for the same warped map at the level below.
+    """
+
+    mask: object
+    upsampled: tuple | None = None
+
+
 def _estimator_channels(level, feature_channels, search_range):
-    """Input channels of a level's scene flow estimator: the three cost volumes
-    (2r + 1, (2r + 1)^2, (2r + 1)^2), the features of left t, and below level 6
-    the upsampled estimate and features (4 + 4)."""
+    """Input channels of a level's scene flow estimator.
+
+    The three cost volumes (2r + 1, (2r + 1)^2, (2r + 1)^2), the features of
+    left t and, below level 6, the upsampled estimate and features (4 + 4).
+    """
     window = 2 * search_range + 1
     up = 0 if level == 6 else 8
     return window + 2 * window**2 + feature_channels + up
 
 
 def _occlusion_channels(level, feature_channels):
-    """Input channels of a level's occlusion estimator: the features of left t and
-    the warped map, and below level 6 the upsampled features and mask (1 + 1)."""
+    """Input channels of a level's occlusion estimator.
+
+    The features of left t and of the warped map and, below level 6, the
+    upsampled features and mask (1 + 1).
+    """
     up = 0 if level == 6 else 2
     return 2 * feature_channels + up
 
 
-def _pyramid_level(config, level, features, estimate, occlusion_up, estimators):
+def _estimate_scene_flow(estimator, level, estimator_input):
+    outputs = estimator(estimator_input)
+    if level == 2:
+        features, estimate = outputs
+        return SceneFlowStep(estimate, features=features)
+    estimate, up_flow, up_feature = outputs
+    return SceneFlowStep(estimate, upsampled=(up_flow, up_feature))
+
+
+def _estimate_occlusion(estimator, level, occlusion_input):
+    outputs = estimator(occlusion_input)
+    if level == 2:
+        return OcclusionStep(outputs)
+    mask, up_feat, up_mask = outputs
+    return OcclusionStep(mask, upsampled=(up_feat, up_mask))
+
+
+def _pyramid_level(config, level, features, above, occlusions_above, estimators):
     """One coarse-to-fine step: warp, mask occlusions, correlate, estimate.
 
-    `features` maps each image key to its level-`level` features,
-    `estimate` is `(up_flow, up_feature)` from the level above (None at 6),
-    `occlusion_up` the three `(up_feat, up_mask)` pairs from above (None at 6).
-    Returns `(estimator outputs, masks, occlusion_up for the next level)`.
+    `features` maps each image key to its level-`level` features, `above` is
+    the `SceneFlowStep` of the level above and `occlusions_above` its three
+    `OcclusionStep`s, one per warped map (both None at level 6).
+    Returns `(SceneFlowStep, OcclusionSteps)`, the latter empty without occlusion.
     """
     reference = features["left_t0"]
     warped = []
     for key, mode in WARPED:
-        if estimate is None:
+        if above is None:
             warped.append(features[key])
         else:
+            up_flow, _ = above.upsampled
             warp = SceneFlowWarp(mode, level, name=f"warp_{key}_{level}")
-            warped.append(warp([features[key], estimate[0]]))
+            warped.append(warp([features[key], up_flow]))
 
-    masks, next_occlusion_up = [], []
+    occlusions = []
     if config.occlusion:
-        estimator = estimators["occlusion"][level]
         for index, (key, _) in enumerate(WARPED):
             parts = [reference, warped[index]]
-            if occlusion_up is not None:
-                parts += list(occlusion_up[index])
+            if above is not None:
+                parts += list(occlusions_above[index].upsampled)
             occlusion_input = keras.layers.Concatenate(name=f"occlusion_input_{key}_{level}")(parts)
-            outputs = estimator(occlusion_input)
-            mask = outputs if level == 2 else outputs[0]
-            if level != 2:
-                next_occlusion_up.append(outputs[1:])
-            masks.append(mask)
-            warped[index] = OcclusionMask(name=f"mask_{key}_{level}")([warped[index], mask])
+            occlusion = _estimate_occlusion(estimators["occlusion"][level], level, occlusion_input)
+            occlusions.append(occlusion)
+            warped[index] = OcclusionMask(name=f"mask_{key}_{level}")([warped[index], occlusion.mask])
 
     costs = [
         CostVolume(config.search_range, dimension=1 if mode == "disparity" else 2,
@@ -76,10 +124,10 @@ def _pyramid_level(config, level, features, estimate, occlusion_up, estimators):
         for index, (key, mode) in enumerate(WARPED)
     ]
     parts = costs + [reference]
-    if estimate is not None:
-        parts += list(estimate)
+    if above is not None:
+        parts += list(above.upsampled)
     estimator_input = keras.layers.Concatenate(name=f"estimator_input_{level}")(parts)
-    return estimators["scene_flow"][level](estimator_input), masks, next_occlusion_up
+    return _estimate_scene_flow(estimators["scene_flow"][level], level, estimator_input), occlusions
 
 
 def build_graph(config):
@@ -109,27 +157,28 @@ def build_graph(config):
         } if config.occlusion else {},
     }
 
-    outputs = {}
-    estimate, occlusion_up, masks = None, None, []
+    # Per level, its SceneFlowStep and its OcclusionSteps; level l reads those of l + 1.
+    steps, occlusions = {}, {}
     for index, level in enumerate(PYRAMID_LEVELS):
         features = {key: pyramids[key][index] for key in IMAGE_KEYS}
-        step, masks, occlusion_up = _pyramid_level(
-            config, level, features, estimate, occlusion_up, estimators
+        steps[level], occlusions[level] = _pyramid_level(
+            config, level, features, steps.get(level + 1), occlusions.get(level + 1), estimators
         )
-        if level != 2:
-            outputs[f"level_{level}"], *estimate = step
 
-    level_features, level_estimate = step
+    finest = steps[2]
     residual = context_network()(
-        keras.layers.Concatenate(name="context_input")([level_features, level_estimate])
+        keras.layers.Concatenate(name="context_input")([finest.features, finest.estimate])
     )
-    refined = keras.layers.Add(name="refined_level_2")([level_estimate, residual])
-    outputs["level_2"] = refined
+    refined = keras.layers.Add(name="refined_level_2")([finest.estimate, residual])
+    outputs = {key: steps[level].estimate for key, level in zip(MULTISCALE_KEYS, PYRAMID_LEVELS)}
+    outputs[MULTISCALE_KEYS[-1]] = refined
     outputs[PRED_SCENE_FLOW] = Postprocessing(config.rescale_output, name="postprocessing")(
         [refined, inputs["left_t0"]]
     )
     if config.occlusion:
-        outputs[PRED_OCCLUSION] = keras.layers.Concatenate(name="occlusion_masks")(masks)
+        outputs[PRED_OCCLUSION] = keras.layers.Concatenate(name="occlusion_masks")(
+            [occlusion.mask for occlusion in occlusions[2]]
+        )
     return inputs, outputs
 
 
