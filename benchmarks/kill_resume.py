@@ -41,7 +41,7 @@ ENV = {**os.environ, "TF_CPP_MIN_LOG_LEVEL": "3"}
 def _child(output, epochs):
     import keras
 
-    from pwoc3d_keras.training.presets import get_preset
+    from pwoc3d_keras.training.recipes import get_recipe
     from pwoc3d_keras.training.trainer import train
 
     class Progress(keras.callbacks.Callback):
@@ -51,8 +51,8 @@ def _child(output, epochs):
         def on_epoch_end(self, epoch, logs=None):
             print("end", epoch, flush=True)
 
-    tiny = get_preset("synthetic", frame_size=(64, 64), synthetic_size=(4, 1), batch_size=1, steps_per_epoch=1)
-    train(preset=tiny, output_dir=output, variant="basic", epochs=epochs, verbose=0, run_eagerly=True,
+    tiny = get_recipe("synthetic", frame_size=(64, 64), synthetic_size=(4, 1), batch_size=1, steps_per_epoch=1)
+    train(recipe=tiny, output_dir=output, variant="basic", epochs=epochs, verbose=0, run_eagerly=True,
           callbacks=[Progress()])
     print("done", flush=True)
 

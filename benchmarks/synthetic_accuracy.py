@@ -1,6 +1,6 @@
 """Accuracy after a fixed training budget on the synthetic scenes, next to zero motion and OpenCV.
 
-Trains PWOC-3D with the "synthetic" preset for `--minutes` (through
+Trains PWOC-3D with the "synthetic" recipe for `--minutes` (through
 `pwoc3d_keras.training.train`), then scores the held-out synthetic scenes
 (the fixed validation seed) for the trained model, a classical OpenCV
 baseline and the zero-motion estimate, printed as one table:
@@ -50,15 +50,15 @@ def main():
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
-    from pwoc3d_keras.training import get_preset, preset_sources, score, train
+    from pwoc3d_keras.training import get_recipe, recipe_sources, score, train
     from pwoc3d_keras.training.evaluation import format_table
 
     model, history = train("synthetic", args.output, time_budget=args.minutes * 60.0, seed=args.seed, verbose=2)
     epochs = len(history.history.get("loss", []))
-    preset = get_preset("synthetic")
-    _, val_source = preset_sources(preset)
+    recipe = get_recipe("synthetic")
+    _, val_source = recipe_sources(recipe)
     print(f"\nheld-out synthetic scenes: {len(val_source)}; epochs trained in this run: {epochs} "
-          f"(at most {epochs * preset.steps_per_epoch} steps of batch {preset.batch_size})")
+          f"(at most {epochs * recipe.steps_per_epoch} steps of batch {recipe.batch_size})")
     print(format_table(score(model, val_source, methods={"OpenCV SGBM + DIS": opencv_scene_flow})))
 
 

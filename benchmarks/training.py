@@ -35,11 +35,11 @@ def measure_steps(steps, jit_compile):
     import numpy as np
 
     from pwoc3d_keras.models import PWOC3D, PWOC3DConfig
-    from pwoc3d_keras.training.presets import get_preset
-    from pwoc3d_keras.training.trainer import compile_for_preset
+    from pwoc3d_keras.training.recipes import get_recipe
+    from pwoc3d_keras.training.trainer import compile_for_recipe
 
     model = PWOC3D(PWOC3DConfig(variant="full"))
-    compile_for_preset(model, get_preset("flyingthings3d"), steps_per_epoch=1, jit_compile=jit_compile)
+    compile_for_recipe(model, get_recipe("flyingthings3d"), steps_per_epoch=1, jit_compile=jit_compile)
     inputs, targets = _batch(list(model.output))
     times = []
     for _ in range(steps + 1):

@@ -124,7 +124,8 @@ def run(args):
 def _calibration(args):
     """The camera for --ply, or None; PWOC3DError on a missing, mixed or non-positive value."""
     from pwoc3d_keras.errors import PWOC3DError
-    from pwoc3d_keras.geometry import StereoCalibration, read_kitti_calibration
+    from pwoc3d_keras.io.kitti_calibration import read_kitti_calibration
+    from pwoc3d_keras.reconstruction import StereoCalibration
 
     manual = {"--focal": args.focal, "--baseline": args.baseline, "--principal-point": args.principal_point}
     given = [flag for flag, value in manual.items() if value is not None]

@@ -1,23 +1,23 @@
-"""`pwoc3d train`: train PWOC-3D with a preset's recipe, then score and picture the result."""
+"""`pwoc3d train`: train PWOC-3D with a recipe, then score and picture the result."""
 
 import os
 
 from pwoc3d_keras.cli import EXIT_OK
 
-DEFAULT_PRESET = "synthetic"
+DEFAULT_RECIPE = "synthetic"
 PICTURE_FOLDER = "pictures"
 
 
 def add_parser(subparsers):
     from pwoc3d_keras.constants import VARIANTS
-    from pwoc3d_keras.training.presets import LOSSES, PRESETS
+    from pwoc3d_keras.training.recipes import LOSSES, RECIPES
 
-    synthetic = PRESETS["synthetic"]
+    synthetic = RECIPES["synthetic"]
     parser = subparsers.add_parser(
         "train",
         help="train PWOC-3D (default: a few minutes on built-in synthetic scenes)",
         description=(
-            "Train PWOC-3D with the recipe of a preset: 'synthetic' (the default; scenes "
+            "Train PWOC-3D with a recipe: 'synthetic' (the default; scenes "
             "rendered on the fly, no download, a "
             f"{synthetic.time_budget_minutes:g}-minute budget), 'flyingthings3d' (the "
             "authors' pretraining) or 'kitti' (the authors' fine-tuning, from "
@@ -28,28 +28,28 @@ def add_parser(subparsers):
             "zero-motion estimate (results.txt) and pictures of one validation sample."
         ),
     )
-    parser.add_argument("--preset", default=DEFAULT_PRESET, help=f"recipe: {', '.join(PRESETS)} (default %(default)s)")
+    parser.add_argument("--recipe", default=DEFAULT_RECIPE, help=f"recipe: {', '.join(RECIPES)} (default %(default)s)")
     parser.add_argument("--data-root", help="the dataset's folder (not needed for synthetic)")
-    parser.add_argument("--output", help="output folder (default runs/PRESET)")
-    parser.add_argument("--epochs", type=int, help="epochs (default: the preset's)")
-    parser.add_argument("--steps-per-epoch", type=int, help="steps per epoch (default: the preset's, or one pass)")
-    parser.add_argument("--batch-size", type=int, help="batch size (default: the preset's)")
+    parser.add_argument("--output", help="output folder (default runs/RECIPE)")
+    parser.add_argument("--epochs", type=int, help="epochs (default: the recipe's)")
+    parser.add_argument("--steps-per-epoch", type=int, help="steps per epoch (default: the recipe's, or one pass)")
+    parser.add_argument("--batch-size", type=int, help="batch size (default: the recipe's)")
     parser.add_argument("--weights", help="initial weights: .keras, .weights.h5 or an authors' checkpoint")
     parser.add_argument("--variant", default="full", choices=VARIANTS,
                         help="network variant (default %(default)s)")
     parser.add_argument("--loss", choices=LOSSES,
                         help="loss: the authors' or the paper's multi-scale weights, or the fine-tuning loss "
-                             "(default: the preset's)")
+                             "(default: the recipe's)")
     parser.add_argument("--staged", action="store_true",
                         help="train without occlusion for the first half of the epochs, then with it")
     parser.add_argument("--time-budget", type=float, metavar="MINUTES",
-                        help="stop after this many minutes (default: the preset's; 0 for none)")
+                        help="stop after this many minutes (default: the recipe's; 0 for none)")
     parser.add_argument("--seed", type=int, default=0, help="seed of data order, augmentation, scenes (default 0)")
     parser.set_defaults(run=run)
 
 
-def _budget_seconds(args, preset):
-    minutes = preset.time_budget_minutes if args.time_budget is None else args.time_budget
+def _budget_seconds(args, recipe):
+    minutes = recipe.time_budget_minutes if args.time_budget is None else args.time_budget
     if minutes is not None and minutes < 0:
         from pwoc3d_keras.errors import PWOC3DError
 
@@ -72,21 +72,21 @@ def run(args):
     from pwoc3d_keras.io.atomic import atomic_open
     from pwoc3d_keras.training.callbacks import BEST_WEIGHTS, TRAINING_LOG, tensorboard_available
     from pwoc3d_keras.training.evaluation import format_table
-    from pwoc3d_keras.training.presets import get_preset
+    from pwoc3d_keras.training.recipes import get_recipe
     from pwoc3d_keras.training.scoring import score
-    from pwoc3d_keras.training.sources import preset_sources
+    from pwoc3d_keras.training.sources import recipe_sources
     from pwoc3d_keras.training.trainer import train
 
-    preset = get_preset(args.preset)
-    output = args.output or os.path.join("runs", preset.name)
+    recipe = get_recipe(args.recipe)
+    output = args.output or os.path.join("runs", recipe.name)
     model, _ = train(
-        preset=preset.name, output_dir=output, data_root=args.data_root, variant=args.variant,
+        recipe=recipe.name, output_dir=output, data_root=args.data_root, variant=args.variant,
         weights=args.weights, epochs=args.epochs, steps_per_epoch=args.steps_per_epoch,
         batch_size=args.batch_size, loss=args.loss, staged=args.staged,
-        time_budget=_budget_seconds(args, preset), seed=args.seed,
+        time_budget=_budget_seconds(args, recipe), seed=args.seed,
     )
-    _, val_source = preset_sources(preset, args.data_root, args.seed)
-    print(f"\nscoring the trained model on the {preset.name} validation split ({len(val_source)} frames)")
+    _, val_source = recipe_sources(recipe, args.data_root, args.seed)
+    print(f"\nscoring the trained model on the {recipe.name} validation split ({len(val_source)} frames)")
     table = format_table(score(model, val_source))
     print(table)
     results = os.path.join(output, "results.txt")

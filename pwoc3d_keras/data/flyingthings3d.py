@@ -41,7 +41,7 @@ from pwoc3d_keras.contract import (
     GT_VALID_BACKWARD,
     IMAGE_KEYS,
 )
-from pwoc3d_keras.data.ground_truth import finite_scene_flow
+from pwoc3d_keras.data.finite_scene_flow import finite_scene_flow
 from pwoc3d_keras.errors import FormatError
 from pwoc3d_keras.io.images import read_image
 from pwoc3d_keras.io.pfm import read_pfm

@@ -26,7 +26,7 @@ import re
 import numpy as np
 
 from pwoc3d_keras.contract import BACKWARD_KEYS, FORWARD_KEYS, IMAGE_KEYS
-from pwoc3d_keras.data.ground_truth import finite_scene_flow
+from pwoc3d_keras.data.finite_scene_flow import finite_scene_flow
 from pwoc3d_keras.errors import FormatError
 from pwoc3d_keras.io.images import read_image
 from pwoc3d_keras.io.spring_h5 import read_spring_disparity, read_spring_flow

@@ -20,9 +20,10 @@ import dataclasses
 import os
 
 from pwoc3d_keras.contract import PRED_OCCLUSION, PRED_SCENE_FLOW
-from pwoc3d_keras.geometry import StereoCalibration, scene_flow_to_3d, write_ply
 from pwoc3d_keras.io.kitti_submission import write_kitti_submission
+from pwoc3d_keras.io.ply import write_ply
 from pwoc3d_keras.io.sfl import write_sfl
+from pwoc3d_keras.reconstruction import StereoCalibration, scene_flow_to_3d
 from pwoc3d_keras.visualization import save_visualization
 from pwoc3d_keras.visualization.figures import ROWS
 
@@ -37,7 +38,7 @@ class OutputOptions:
         folder: where `.sfl`, pictures and PLY files go.
         kitti_submission: root of a KITTI 2015 submission tree, or None.
         visualize: write the pictures of `save_visualization`.
-        calibration: a `geometry.StereoCalibration` to write PLY point
+        calibration: a `reconstruction.StereoCalibration` to write PLY point
             clouds with, or None for none.
     """
 
@@ -107,5 +108,5 @@ def remove_outputs(options, name, occlusion):
 
 
 def _write_point_cloud(path, images, scene_flow, calibration):
-    geometry = scene_flow_to_3d(scene_flow, calibration.focal, calibration.baseline, calibration.principal_point)
-    write_ply(path, geometry["points_t0"], images["left_t0"], geometry["motion"], geometry["valid"])
+    points = scene_flow_to_3d(scene_flow, calibration.focal, calibration.baseline, calibration.principal_point)
+    write_ply(path, points["points_t0"], images["left_t0"], points["motion"], points["valid"])

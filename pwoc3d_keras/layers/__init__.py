@@ -1,7 +1,7 @@
 """Custom Keras layers of PWOC-3D (keras.ops only, serializable)."""
 
 from pwoc3d_keras.layers.cost_volume import CostVolume, correlation, displacements
-from pwoc3d_keras.layers.occlusion import OcclusionMask
+from pwoc3d_keras.layers.occlusion_mask import OcclusionMask
 from pwoc3d_keras.layers.preprocessing import (
     Postprocessing,
     Preprocessing,

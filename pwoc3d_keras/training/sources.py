@@ -1,9 +1,9 @@
-"""The dataset sequences of a training preset or an evaluation run."""
+"""The dataset sequences of a training recipe or an evaluation run."""
 
 import os
 
 from pwoc3d_keras.errors import PWOC3DError
-from pwoc3d_keras.training.presets import PRESETS
+from pwoc3d_keras.training.recipes import RECIPES
 
 # The held-out synthetic scenes: one seed that no training run uses, so that
 # every run (and `pwoc3d evaluate --dataset synthetic`) scores the same samples.
@@ -39,7 +39,7 @@ def dataset_split(dataset, split, data_root=None, ground_truth="occ", synthetic_
         if split == "train" and seed == SYNTHETIC_VALIDATION_SEED:
             raise PWOC3DError(f"seed {seed} is the held-out synthetic scenes' seed; choose another")
         if synthetic_shape is None:
-            recipe = PRESETS["synthetic"]
+            recipe = RECIPES["synthetic"]
             synthetic_shape = (recipe.synthetic_size[1], *recipe.frame_size)
         num_samples, height, width = synthetic_shape
         split_seed = SYNTHETIC_VALIDATION_SEED if split == "val" else seed
@@ -69,15 +69,15 @@ def dataset_split(dataset, split, data_root=None, ground_truth="occ", synthetic_
         raise PWOC3DError(f"{dataset} at {data_root}: {error}") from error
 
 
-def preset_sources(preset, data_root=None, seed=0):
-    """(training sequence, validation sequence) of a `TrainingPreset`."""
-    if preset.dataset == "synthetic":
-        num_train, num_val = preset.synthetic_size
-        height, width = preset.frame_size
+def recipe_sources(recipe, data_root=None, seed=0):
+    """(training sequence, validation sequence) of a `TrainingRecipe`."""
+    if recipe.dataset == "synthetic":
+        num_train, num_val = recipe.synthetic_size
+        height, width = recipe.frame_size
         train = dataset_split("synthetic", "train", synthetic_shape=(num_train, height, width), seed=seed)
         val = dataset_split("synthetic", "val", synthetic_shape=(num_val, height, width))
         return train, val
     return (
-        dataset_split(preset.dataset, preset.train_split, data_root),
-        dataset_split(preset.dataset, preset.val_split, data_root),
+        dataset_split(recipe.dataset, recipe.train_split, data_root),
+        dataset_split(recipe.dataset, recipe.val_split, data_root),
     )

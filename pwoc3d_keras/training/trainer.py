@@ -1,7 +1,7 @@
-"""The fit driver: a preset, a folder and optional weights in; a trained PWOC-3D out.
+"""The fit driver: a recipe, a folder and optional weights in; a trained PWOC-3D out.
 
-`train` builds the datasets of a `TrainingPreset` with `make_dataset`, compiles
-Adam with the preset's learning-rate schedule, its loss and the KITTI metrics on
+`train` builds the datasets of a `TrainingRecipe` with `make_dataset`, compiles
+Adam with the recipe's learning-rate schedule, its loss and the KITTI metrics on
 "scene_flow", and runs `model.fit` with the callbacks of `callbacks.py`; the
 output folder then holds the backup (a rerun resumes at the next unfinished
 epoch), the best weights, a CSV log and TensorBoard logs.
@@ -29,13 +29,13 @@ from pwoc3d_keras.training.callbacks import TimeBudget, training_callbacks
 from pwoc3d_keras.training.losses import FineTuningLoss, multiscale_loss
 from pwoc3d_keras.training.metrics import scene_flow_metrics
 from pwoc3d_keras.training.pipeline import make_dataset
-from pwoc3d_keras.training.presets import TrainingPreset, get_preset
-from pwoc3d_keras.training.sources import preset_sources
+from pwoc3d_keras.training.recipes import TrainingRecipe, get_recipe
+from pwoc3d_keras.training.sources import recipe_sources
 from pwoc3d_keras.training.staging import copy_shared_weights
 
 STAGE_ONE_FOLDER = "stage_fpn"
 # A loaded network's mean pixel is its training set's; a recipe subtracts its own.
-_PRESET_OWNED_LAYERS = ("preprocessing",)
+_RECIPE_OWNED_LAYERS = ("preprocessing",)
 
 
 def build_model(variant, mean_pixel, weights=None):
@@ -48,30 +48,30 @@ def build_model(variant, mean_pixel, weights=None):
     """
     model = PWOC3D(PWOC3DConfig(variant=variant, mean_pixel=mean_pixel))
     if weights is not None:
-        copy_shared_weights(load_pwoc3d(weights), model, skip=_PRESET_OWNED_LAYERS)
+        copy_shared_weights(load_pwoc3d(weights), model, skip=_RECIPE_OWNED_LAYERS)
     return model
 
 
-def compile_for_preset(model, preset, steps_per_epoch, initial_step=0, jit_compile="auto", run_eagerly=False):
-    """Compile `model` with the preset's optimizer (Adam or AdamW, its schedule and clipping), loss and metrics.
+def compile_for_recipe(model, recipe, steps_per_epoch, initial_step=0, jit_compile="auto", run_eagerly=False):
+    """Compile `model` with the recipe's optimizer (Adam or AdamW, its schedule and clipping), loss and metrics.
 
     `initial_step` starts the learning-rate schedule there (the second stage of
     a staged run). `jit_compile` as `keras.Model.compile`.
     """
-    rate = preset.learning_rate_schedule(steps_per_epoch)
-    if preset.optimizer == "adamw":
-        optimizer = keras.optimizers.AdamW(rate, weight_decay=preset.weight_decay, global_clipnorm=preset.clipnorm)
+    rate = recipe.learning_rate_schedule(steps_per_epoch)
+    if recipe.optimizer == "adamw":
+        optimizer = keras.optimizers.AdamW(rate, weight_decay=recipe.weight_decay, global_clipnorm=recipe.clipnorm)
     else:
-        optimizer = keras.optimizers.Adam(rate, global_clipnorm=preset.clipnorm)
-    if preset.loss == "fine_tuning":
+        optimizer = keras.optimizers.Adam(rate, global_clipnorm=recipe.clipnorm)
+    if recipe.loss == "fine_tuning":
         losses, loss_weights = {PRED_SCENE_FLOW: FineTuningLoss()}, None
     else:
-        losses, loss_weights = multiscale_loss(preset.loss, preset.loss_weights)
+        losses, loss_weights = multiscale_loss(recipe.loss, recipe.loss_weights)
     model.compile(
         optimizer=optimizer,
         loss=losses,
         loss_weights=loss_weights,
-        metrics={PRED_SCENE_FLOW: scene_flow_metrics(preset.validation_regions)},
+        metrics={PRED_SCENE_FLOW: scene_flow_metrics(recipe.validation_regions)},
         jit_compile=jit_compile,
         run_eagerly=run_eagerly,
     )
@@ -80,8 +80,8 @@ def compile_for_preset(model, preset, steps_per_epoch, initial_step=0, jit_compi
         optimizer.iterations.assign(initial_step)
 
 
-def build_datasets(preset, train_source, val_source, output_keys, seed=0):
-    """(training dataset, validation dataset) of a preset.
+def build_datasets(recipe, train_source, val_source, output_keys, seed=0):
+    """(training dataset, validation dataset) of a recipe.
 
     Training batches are shuffled, cropped, augmented and repeated forever;
     validation runs once over the split at batch 1. Synthetic validation
@@ -89,25 +89,25 @@ def build_datasets(preset, train_source, val_source, output_keys, seed=0):
     """
     train = make_dataset(
         train_source,
-        batch_size=preset.batch_size,
-        crop_size=preset.crop_size,
-        augment=preset.augment,
-        vertical_flip=preset.vertical_flip,
-        temporal_flip=preset.temporal_flip,
+        batch_size=recipe.batch_size,
+        crop_size=recipe.crop_size,
+        augment=recipe.augment,
+        vertical_flip=recipe.vertical_flip,
+        temporal_flip=recipe.temporal_flip,
         shuffle=True,
         repeat=True,
         seed=seed,
         output_keys=output_keys,
     )
-    val = make_dataset(val_source, batch_size=1, output_keys=output_keys, cache=preset.dataset == "synthetic")
+    val = make_dataset(val_source, batch_size=1, output_keys=output_keys, cache=recipe.dataset == "synthetic")
     return train, val
 
 
-def _fit_stage(model, preset, train_source, val_source, output_dir, epochs, initial_epoch, steps_per_epoch,
+def _fit_stage(model, recipe, train_source, val_source, output_dir, epochs, initial_epoch, steps_per_epoch,
                seed, verbose, budget, callbacks, jit_compile, run_eagerly):
     os.makedirs(output_dir, exist_ok=True)
-    train_data, val_data = build_datasets(preset, train_source, val_source, list(model.output), seed)
-    compile_for_preset(model, preset, steps_per_epoch, initial_epoch * steps_per_epoch, jit_compile, run_eagerly)
+    train_data, val_data = build_datasets(recipe, train_source, val_source, list(model.output), seed)
+    compile_for_recipe(model, recipe, steps_per_epoch, initial_epoch * steps_per_epoch, jit_compile, run_eagerly)
     stage_callbacks = training_callbacks(output_dir) + ([budget] if budget is not None else []) + list(callbacks)
     return model.fit(
         train_data,
@@ -121,7 +121,7 @@ def _fit_stage(model, preset, train_source, val_source, output_dir, epochs, init
 
 
 def train(
-    preset="synthetic",
+    recipe="synthetic",
     output_dir="runs/synthetic",
     data_root=None,
     variant="full",
@@ -138,17 +138,17 @@ def train(
     jit_compile="auto",
     run_eagerly=False,
 ):
-    """Train PWOC-3D with a preset's recipe; resume if `output_dir` holds a backup.
+    """Train PWOC-3D with a recipe; resume if `output_dir` holds a backup.
 
     Args:
-        preset: a name of `presets.PRESETS` ("synthetic", "flyingthings3d", "kitti"),
-            or a `TrainingPreset`.
+        recipe: a name of `recipes.RECIPES` ("synthetic", "flyingthings3d", "kitti"),
+            or a `TrainingRecipe`.
         output_dir: the run's folder (layout in `callbacks.py`).
         data_root: the dataset's folder (not needed for "synthetic").
         variant: one of `constants.VARIANTS`.
         weights: initial weights, anything `load_pwoc3d` reads; required by
-            presets that fine-tune (`preset.pretrained`).
-        epochs, steps_per_epoch, batch_size, loss: override the preset's
+            recipes that fine-tune (`recipe.pretrained`).
+        epochs, steps_per_epoch, batch_size, loss: override the recipe's
             (`loss`: "authors", "paper" or "fine_tuning").
         staged: train "fpn" for the first half of the epochs, then "full"
             (see the module docstring); needs `variant="full"`.
@@ -165,8 +165,8 @@ def train(
         budget ran out in its first stage) and the `History` of its last fit.
 
     Raises:
-        PWOC3DError: an unknown preset, variant or loss, a staged run of
-            another variant, a fine-tuning preset without `weights`, or an
+        PWOC3DError: an unknown recipe, variant or loss, a staged run of
+            another variant, a fine-tuning recipe without `weights`, or an
             `output_dir` that is a file.
         FormatError: `output_dir` holds a backup none of whose generations is usable.
         StorageError: the disk refused a write (nothing finished is lost).
@@ -174,10 +174,10 @@ def train(
     """
     overrides = {"epochs": epochs, "steps_per_epoch": steps_per_epoch, "batch_size": batch_size, "loss": loss}
     overrides = {key: value for key, value in overrides.items() if value is not None}
-    if isinstance(preset, TrainingPreset):
-        recipe = dataclasses.replace(preset, **overrides)
+    if isinstance(recipe, TrainingRecipe):
+        recipe = dataclasses.replace(recipe, **overrides)
     else:
-        recipe = get_preset(preset, **overrides)
+        recipe = get_recipe(recipe, **overrides)
     if variant not in VARIANTS:
         raise PWOC3DError(f"unknown variant {variant!r}; choose one of {VARIANTS}")
     if staged and variant != "full":
@@ -186,10 +186,10 @@ def train(
         raise PWOC3DError(f"a staged start needs at least 2 epochs, got {recipe.epochs}")
     if recipe.pretrained and weights is None:
         raise PWOC3DError(
-            f"preset {recipe.name!r} fine-tunes the {recipe.pretrained!r} weights; pass them as weights (--weights)"
+            f"recipe {recipe.name!r} fine-tunes the {recipe.pretrained!r} weights; pass them as weights (--weights)"
         )
     check_output_folder(output_dir, "training output")
-    train_source, val_source = preset_sources(recipe, data_root, seed)
+    train_source, val_source = recipe_sources(recipe, data_root, seed)
     steps = recipe.steps_per_epoch or max(1, len(train_source) // recipe.batch_size)
     budget = TimeBudget(time_budget) if time_budget is not None else None
     stage = dict(train_source=train_source, val_source=val_source, steps_per_epoch=steps, seed=seed,

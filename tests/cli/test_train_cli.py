@@ -32,9 +32,9 @@ def test_tiny_run_writes_everything(tmp_path, monkeypatch, capsys):
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["--preset", "imagenet"], "unknown training preset 'imagenet'"),
-        (["--preset", "flyingthings3d", "--data-root", "/nonexistent/ft3d"], "/nonexistent/ft3d"),
-        (["--preset", "flyingthings3d"], "needs its folder"),
+        (["--recipe", "imagenet"], "unknown training recipe 'imagenet'"),
+        (["--recipe", "flyingthings3d", "--data-root", "/nonexistent/ft3d"], "/nonexistent/ft3d"),
+        (["--recipe", "flyingthings3d"], "needs its folder"),
     ],
 )
 def test_bad_input_exits_2(tmp_path, capsys, argv, message):

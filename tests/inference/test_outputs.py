@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pwoc3d_keras.errors import FormatError
-from pwoc3d_keras.geometry import StereoCalibration, scene_flow_to_3d
+from pwoc3d_keras.reconstruction import StereoCalibration, scene_flow_to_3d
 from pwoc3d_keras.inference import OutputOptions, existing_files, planned_files, write_outputs
 from pwoc3d_keras.io.sfl import read_sfl
 

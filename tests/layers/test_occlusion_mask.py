@@ -1,11 +1,11 @@
-"""Tests of `pwoc3d_keras.layers.occlusion` against NumPy broadcasting."""
+"""Tests of `pwoc3d_keras.layers.occlusion_mask` against NumPy broadcasting."""
 
 import keras
 import numpy as np
 import pytest
 from keras import ops
 
-from pwoc3d_keras.layers.occlusion import OcclusionMask
+from pwoc3d_keras.layers.occlusion_mask import OcclusionMask
 from round_trip import assert_layer_round_trips
 
 pytestmark = pytest.mark.multibackend

@@ -11,14 +11,14 @@ from pwoc3d_keras.errors import CheckpointError, PWOC3DError
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig
 from pwoc3d_keras.training import callbacks as run_callbacks
 from pwoc3d_keras.training.pipeline import make_dataset
-from pwoc3d_keras.training.presets import get_preset
+from pwoc3d_keras.training.recipes import get_recipe
 from pwoc3d_keras.training.sources import dataset_split
 from pwoc3d_keras.training.staging import copy_shared_weights
-from pwoc3d_keras.training.trainer import build_model, compile_for_preset, train
+from pwoc3d_keras.training.trainer import build_model, compile_for_recipe, train
 
 pytestmark = pytest.mark.multibackend
 
-TINY = get_preset("synthetic", frame_size=(64, 64), synthetic_size=(4, 1), batch_size=1, steps_per_epoch=1)
+TINY = get_recipe("synthetic", frame_size=(64, 64), synthetic_size=(4, 1), batch_size=1, steps_per_epoch=1)
 
 
 def _layer_weights(model):
@@ -36,11 +36,11 @@ def _assert_layers_equal(actual, expected, skip=()):
 
 def test_fit_steps_lower_the_loss():
     """Ten compiled steps on one fixed batch at a high rate overfit it."""
-    preset = get_preset("synthetic", learning_rates=(1e-3,), boundary_epochs=())
+    recipe = get_recipe("synthetic", learning_rates=(1e-3,), boundary_epochs=())
     model = PWOC3D(PWOC3DConfig(variant="full"))
     source = dataset_split("synthetic", "train", synthetic_shape=(1, 64, 64))
     inputs, targets = next(iter(make_dataset(source, output_keys=list(model.output))))
-    compile_for_preset(model, preset, steps_per_epoch=1)
+    compile_for_recipe(model, recipe, steps_per_epoch=1)
     inputs = {k: v.numpy() for k, v in inputs.items()}
     targets = {k: v.numpy() for k, v in targets.items()}
     history = model.fit(inputs, targets, epochs=10, verbose=0)
@@ -50,16 +50,16 @@ def test_fit_steps_lower_the_loss():
 
 
 def test_the_preset_chooses_adamw_its_decay_clipping_and_schedule():
-    preset = get_preset("synthetic", optimizer="adamw", weight_decay=1e-4, clipnorm=1.0, schedule="warmup_cosine",
+    recipe = get_recipe("synthetic", optimizer="adamw", weight_decay=1e-4, clipnorm=1.0, schedule="warmup_cosine",
                         learning_rates=(1e-3, 1e-5), boundary_epochs=(1,), epochs=4, steps_per_epoch=5)
     model = PWOC3D(PWOC3DConfig(variant="basic"))
-    compile_for_preset(model, preset, steps_per_epoch=5)
+    compile_for_recipe(model, recipe, steps_per_epoch=5)
     optimizer = model.optimizer
     assert isinstance(optimizer, keras.optimizers.AdamW)
     assert (optimizer.weight_decay, optimizer.global_clipnorm) == (1e-4, 1.0)
     assert float(keras.ops.convert_to_numpy(optimizer.learning_rate)) == 0.0  # warm-up starts at 0
-    adam = get_preset("flyingthings3d")
-    compile_for_preset(model, adam, steps_per_epoch=5)
+    adam = get_recipe("flyingthings3d")
+    compile_for_recipe(model, adam, steps_per_epoch=5)
     assert type(model.optimizer) is keras.optimizers.Adam and model.optimizer.global_clipnorm is None
 
 
@@ -115,7 +115,7 @@ def _log_epochs(output_dir):
 
 
 def test_interrupted_run_resumes_at_the_next_epoch(tmp_path):
-    common = dict(preset=TINY, output_dir=str(tmp_path), variant="basic", verbose=0, run_eagerly=True)
+    common = dict(recipe=TINY, output_dir=str(tmp_path), variant="basic", verbose=0, run_eagerly=True)
     crash = _FailAfterEpoch(1)
     with pytest.raises(RuntimeError, match="simulated crash"):
         train(epochs=3, callbacks=[crash], **common)
@@ -168,10 +168,10 @@ def test_weights_of_another_variant_seed_a_model_and_keep_its_mean_pixel(tmp_pat
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        (dict(preset="kitti", data_root="/nonexistent"), "fine-tunes the 'flyingthings3d' weights"),
-        (dict(preset="synthetic", variant="fpn", staged=True), "staged start ends with the 'full' variant"),
-        (dict(preset="synthetic", variant="large"), "unknown variant 'large'"),
-        (dict(preset="cityscapes"), "unknown training preset 'cityscapes'"),
+        (dict(recipe="kitti", data_root="/nonexistent"), "fine-tunes the 'flyingthings3d' weights"),
+        (dict(recipe="synthetic", variant="fpn", staged=True), "staged start ends with the 'full' variant"),
+        (dict(recipe="synthetic", variant="large"), "unknown variant 'large'"),
+        (dict(recipe="cityscapes"), "unknown training recipe 'cityscapes'"),
     ],
 )
 def test_bad_requests_are_named(tmp_path, kwargs, message):
@@ -181,4 +181,4 @@ def test_bad_requests_are_named(tmp_path, kwargs, message):
 
 def test_missing_data_root_is_named(tmp_path):
     with pytest.raises(FileNotFoundError, match="nonexistent"):
-        train(preset="flyingthings3d", data_root=str(tmp_path / "nonexistent"), output_dir=str(tmp_path / "run"))
+        train(recipe="flyingthings3d", data_root=str(tmp_path / "nonexistent"), output_dir=str(tmp_path / "run"))

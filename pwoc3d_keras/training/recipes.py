@@ -1,6 +1,6 @@
 """Training recipes: the authors' FlyingThings3D pretraining and KITTI fine-tuning, and a synthetic demo.
 
-A `TrainingPreset` holds everything `trainer.train` needs besides the paths:
+A `TrainingRecipe` holds everything `trainer.train` needs besides the paths:
 the data (which dataset, splits, batch, crop, augmentation), the schedule
 (epochs, Adam learning rates per epoch range), the loss and the network's mean
 pixel. Learning-rate boundaries are given in epochs, as the authors state
@@ -26,11 +26,11 @@ SCHEDULES = ("piecewise", "warmup_cosine")
 
 
 @dataclasses.dataclass(frozen=True)
-class TrainingPreset:
+class TrainingRecipe:
     """A training recipe.
 
     Attributes:
-        name: the preset's name.
+        name: the recipe's name.
         dataset: one of `DATASETS`.
         train_split, val_split: the dataset's splits to train on and to validate on.
         batch_size: samples per step.
@@ -51,7 +51,7 @@ class TrainingPreset:
         augment, vertical_flip, temporal_flip: the pipeline's augmentation switches.
         mean_pixel: RGB mean the network subtracts.
         validation_regions: outlier regions of the validation metrics ("all", "bg", "fg").
-        pretrained: the preset whose weights this recipe starts from, or None.
+        pretrained: the recipe whose weights this recipe starts from, or None.
         frame_size: synthetic only: (height, width) of the rendered scenes.
         synthetic_size: synthetic only: (train samples, validation samples).
         time_budget_minutes: default wall-clock budget, or None for the full recipe.
@@ -85,41 +85,41 @@ class TrainingPreset:
 
     def __post_init__(self):
         if self.dataset not in DATASETS:
-            raise PWOC3DError(f"preset {self.name!r}: unknown dataset {self.dataset!r}; choose one of {DATASETS}")
+            raise PWOC3DError(f"recipe {self.name!r}: unknown dataset {self.dataset!r}; choose one of {DATASETS}")
         if self.loss not in LOSSES:
-            raise PWOC3DError(f"preset {self.name!r}: unknown loss {self.loss!r}; choose one of {LOSSES}")
+            raise PWOC3DError(f"recipe {self.name!r}: unknown loss {self.loss!r}; choose one of {LOSSES}")
         if len(self.learning_rates) != len(self.boundary_epochs) + 1:
             raise PWOC3DError(
-                f"preset {self.name!r}: {len(self.learning_rates)} learning rates need "
+                f"recipe {self.name!r}: {len(self.learning_rates)} learning rates need "
                 f"{len(self.learning_rates) - 1} boundary epochs, got {self.boundary_epochs}"
             )
         for field, choices in (("schedule", SCHEDULES), ("optimizer", OPTIMIZERS)):
             value = getattr(self, field)
             if value not in choices:
-                raise PWOC3DError(f"preset {self.name!r}: unknown {field} {value!r}; choose one of {choices}")
+                raise PWOC3DError(f"recipe {self.name!r}: unknown {field} {value!r}; choose one of {choices}")
         if self.schedule == "warmup_cosine" and not (
             len(self.boundary_epochs) == 1 and 0 <= self.boundary_epochs[0] < self.epochs
         ):
             raise PWOC3DError(
-                f"preset {self.name!r}: the warmup_cosine schedule needs (peak, final) rates and one warm-up "
+                f"recipe {self.name!r}: the warmup_cosine schedule needs (peak, final) rates and one warm-up "
                 f"epoch before the last ({self.epochs}); got {self.learning_rates} and {self.boundary_epochs}"
             )
         if self.weight_decay and self.optimizer != "adamw":
-            raise PWOC3DError(f"preset {self.name!r}: weight_decay needs the 'adamw' optimizer, got {self.optimizer!r}")
+            raise PWOC3DError(f"recipe {self.name!r}: weight_decay needs the 'adamw' optimizer, got {self.optimizer!r}")
         if self.loss_weights is not None and (self.loss == "fine_tuning" or len(self.loss_weights) != 5):
             raise PWOC3DError(
-                f"preset {self.name!r}: loss_weights are the 5 weights of a multi-scale loss (levels 6..2); "
+                f"recipe {self.name!r}: loss_weights are the 5 weights of a multi-scale loss (levels 6..2); "
                 f"got {self.loss_weights} with loss {self.loss!r}"
             )
         if self.clipnorm is not None and self.clipnorm <= 0:
-            raise PWOC3DError(f"preset {self.name!r}: clipnorm must be > 0 or None, got {self.clipnorm}")
+            raise PWOC3DError(f"recipe {self.name!r}: clipnorm must be > 0 or None, got {self.clipnorm}")
         if list(self.boundary_epochs) != sorted(self.boundary_epochs):
-            raise PWOC3DError(f"preset {self.name!r}: boundary_epochs {self.boundary_epochs} must increase")
+            raise PWOC3DError(f"recipe {self.name!r}: boundary_epochs {self.boundary_epochs} must increase")
         for field in ("batch_size", "epochs"):
             if getattr(self, field) < 1:
-                raise PWOC3DError(f"preset {self.name!r}: {field} must be >= 1, got {getattr(self, field)}")
+                raise PWOC3DError(f"recipe {self.name!r}: {field} must be >= 1, got {getattr(self, field)}")
         if self.steps_per_epoch is not None and self.steps_per_epoch < 1:
-            raise PWOC3DError(f"preset {self.name!r}: steps_per_epoch must be >= 1, got {self.steps_per_epoch}")
+            raise PWOC3DError(f"recipe {self.name!r}: steps_per_epoch must be >= 1, got {self.steps_per_epoch}")
 
     def learning_rate_schedule(self, steps_per_epoch):
         """The rate as a function of the step.
@@ -145,8 +145,8 @@ class TrainingPreset:
         return keras.optimizers.schedules.PiecewiseConstantDecay(boundaries, [float(r) for r in self.learning_rates])
 
 
-PRESETS = {
-    "flyingthings3d": TrainingPreset(
+RECIPES = {
+    "flyingthings3d": TrainingRecipe(
         name="flyingthings3d",
         dataset="flyingthings3d",
         train_split="train",
@@ -165,7 +165,7 @@ PRESETS = {
     ),
     # Batch 1 and no crop: the authors crop only when batching, which KITTI's
     # slightly different frame sizes would otherwise prevent.
-    "kitti": TrainingPreset(
+    "kitti": TrainingRecipe(
         name="kitti",
         dataset="kitti",
         train_split="train",
@@ -187,7 +187,7 @@ PRESETS = {
     # The default: scenes rendered on the fly (fresh ones every step), small
     # enough that a few minutes on two CPU cores visibly beat zero motion. A
     # higher rate than the authors' makes the most of the short budget.
-    "synthetic": TrainingPreset(
+    "synthetic": TrainingRecipe(
         name="synthetic",
         dataset="synthetic",
         train_split="train",
@@ -211,15 +211,15 @@ PRESETS = {
 }
 
 
-def get_preset(name, **overrides):
-    """The preset `name` with `overrides` (fields of `TrainingPreset`) replaced.
+def get_recipe(name, **overrides):
+    """The recipe `name` with `overrides` (fields of `TrainingRecipe`) replaced.
 
-    Raises PWOC3DError naming an unknown preset or field.
+    Raises PWOC3DError naming an unknown recipe or field.
     """
-    if name not in PRESETS:
-        raise PWOC3DError(f"unknown training preset {name!r}; choose one of {tuple(PRESETS)}")
-    fields = {f.name for f in dataclasses.fields(TrainingPreset)}
+    if name not in RECIPES:
+        raise PWOC3DError(f"unknown training recipe {name!r}; choose one of {tuple(RECIPES)}")
+    fields = {f.name for f in dataclasses.fields(TrainingRecipe)}
     unknown = sorted(set(overrides) - fields)
     if unknown:
-        raise PWOC3DError(f"unknown TrainingPreset fields {unknown}; known are {sorted(fields)}")
-    return dataclasses.replace(PRESETS[name], **overrides)
+        raise PWOC3DError(f"unknown TrainingRecipe fields {unknown}; known are {sorted(fields)}")
+    return dataclasses.replace(RECIPES[name], **overrides)

@@ -1,11 +1,11 @@
-"""Training presets: the authors' recipes as stated in the reference, and their schedules."""
+"""Training recipes: the authors' recipes as stated in the reference, and their schedules."""
 
 import keras
 import pytest
 
 from pwoc3d_keras.constants import MEAN_PIXELS
 from pwoc3d_keras.errors import PWOC3DError
-from pwoc3d_keras.training.presets import PRESETS, get_preset
+from pwoc3d_keras.training.recipes import RECIPES, get_recipe
 
 
 def _rate(schedule, step):
@@ -22,13 +22,13 @@ def _rate(schedule, step):
     ],
 )
 def test_schedules_change_rate_at_the_authors_epochs(name, rates):
-    schedule = PRESETS[name].learning_rate_schedule(steps_per_epoch=10)
+    schedule = RECIPES[name].learning_rate_schedule(steps_per_epoch=10)
     for step, rate in rates:
         assert _rate(schedule, step) == pytest.approx(rate, rel=1e-6), step
 
 
 def test_recipes_match_the_authors():
-    things, kitti = PRESETS["flyingthings3d"], PRESETS["kitti"]
+    things, kitti = RECIPES["flyingthings3d"], RECIPES["kitti"]
     assert (things.batch_size, things.crop_size, things.epochs, things.loss) == (2, (512, 960), 100, "authors")
     assert things.augment and things.vertical_flip and things.temporal_flip
     assert things.mean_pixel == MEAN_PIXELS["flyingthings3d"]
@@ -40,35 +40,35 @@ def test_recipes_match_the_authors():
 
 
 def test_constant_rate_without_boundaries():
-    preset = get_preset("synthetic", learning_rates=(1e-3,), boundary_epochs=())
-    assert preset.learning_rate_schedule(steps_per_epoch=5) == 1e-3
+    recipe = get_recipe("synthetic", learning_rates=(1e-3,), boundary_epochs=())
+    assert recipe.learning_rate_schedule(steps_per_epoch=5) == 1e-3
 
 
 def test_overrides_replace_fields_and_keep_the_original():
-    preset = get_preset("flyingthings3d", loss="paper", epochs=3)
-    assert (preset.loss, preset.epochs) == ("paper", 3)
-    assert (PRESETS["flyingthings3d"].loss, PRESETS["flyingthings3d"].epochs) == ("authors", 100)
+    recipe = get_recipe("flyingthings3d", loss="paper", epochs=3)
+    assert (recipe.loss, recipe.epochs) == ("paper", 3)
+    assert (RECIPES["flyingthings3d"].loss, RECIPES["flyingthings3d"].epochs) == ("authors", 100)
 
 
 @pytest.mark.parametrize(
     "name, overrides, message",
     [
-        ("imagenet", {}, "unknown training preset 'imagenet'"),
-        ("kitti", {"optimiser": "sgd"}, "unknown TrainingPreset fields \\['optimiser'\\]"),
+        ("imagenet", {}, "unknown training recipe 'imagenet'"),
+        ("kitti", {"optimiser": "sgd"}, "unknown TrainingRecipe fields \\['optimiser'\\]"),
         ("kitti", {"loss": "l1"}, "unknown loss 'l1'"),
         ("kitti", {"learning_rates": (1e-4,)}, "1 learning rates need 0 boundary epochs"),
         ("kitti", {"batch_size": 0}, "batch_size must be >= 1"),
     ],
 )
-def test_bad_presets_are_named(name, overrides, message):
+def test_bad_recipes_are_named(name, overrides, message):
     with pytest.raises(PWOC3DError, match=message):
-        get_preset(name, **overrides)
+        get_recipe(name, **overrides)
 
 
 def test_warmup_cosine_rises_linearly_then_falls_along_a_cosine_to_the_final_rate():
-    preset = get_preset("synthetic", schedule="warmup_cosine", learning_rates=(1e-3, 1e-5), boundary_epochs=(1,),
+    recipe = get_recipe("synthetic", schedule="warmup_cosine", learning_rates=(1e-3, 1e-5), boundary_epochs=(1,),
                         epochs=5, steps_per_epoch=10)
-    schedule = preset.learning_rate_schedule(steps_per_epoch=10)
+    schedule = recipe.learning_rate_schedule(steps_per_epoch=10)
     assert _rate(schedule, 0) == 0.0
     assert _rate(schedule, 5) == pytest.approx(5e-4, rel=1e-5)
     assert _rate(schedule, 10) == pytest.approx(1e-3, rel=1e-5)
@@ -77,10 +77,10 @@ def test_warmup_cosine_rises_linearly_then_falls_along_a_cosine_to_the_final_rat
     assert _rate(schedule, 50) == pytest.approx(1e-5, rel=1e-4)
 
 
-def test_the_authors_presets_keep_adam_without_clipping_or_decay():
+def test_the_authors_recipes_keep_adam_without_clipping_or_decay():
     for name in ("flyingthings3d", "kitti"):
-        preset = PRESETS[name]
-        assert (preset.optimizer, preset.schedule, preset.weight_decay, preset.clipnorm, preset.loss_weights) == (
+        recipe = RECIPES[name]
+        assert (recipe.optimizer, recipe.schedule, recipe.weight_decay, recipe.clipnorm, recipe.loss_weights) == (
             "adam", "piecewise", 0.0, None, None)
 
 
@@ -98,4 +98,4 @@ def test_the_authors_presets_keep_adam_without_clipping_or_decay():
 )
 def test_bad_optimizer_settings_are_named(overrides, message):
     with pytest.raises(PWOC3DError, match=message):
-        get_preset("synthetic", **overrides)
+        get_recipe("synthetic", **overrides)
