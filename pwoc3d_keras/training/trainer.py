@@ -103,21 +103,65 @@ def build_datasets(recipe, train_source, val_source, output_keys, seed=0):
     return train, val
 
 
-def _fit_stage(model, recipe, train_source, val_source, output_dir, epochs, initial_epoch, steps_per_epoch,
-               seed, verbose, budget, callbacks, jit_compile, run_eagerly):
+@dataclasses.dataclass(frozen=True)
+class TrainingRun:
+    """What every stage of one run shares: the recipe (overrides applied), its data and the run's options.
+
+    Attributes:
+        recipe: the `TrainingRecipe`.
+        train_source, val_source: the dataset sequences of `recipe_sources`.
+        steps_per_epoch: the recipe's, or one pass over `train_source`.
+        seed, verbose, callbacks, jit_compile, run_eagerly: as `train`.
+        budget: the run's `TimeBudget`, or None.
+    """
+
+    recipe: TrainingRecipe
+    train_source: object
+    val_source: object
+    steps_per_epoch: int
+    seed: int
+    verbose: object
+    budget: TimeBudget | None
+    callbacks: tuple
+    jit_compile: object
+    run_eagerly: bool
+
+
+def _fit_stage(model, run, output_dir, epochs, initial_epoch):
     os.makedirs(output_dir, exist_ok=True)
-    train_data, val_data = build_datasets(recipe, train_source, val_source, list(model.output), seed)
-    compile_for_recipe(model, recipe, steps_per_epoch, initial_epoch * steps_per_epoch, jit_compile, run_eagerly)
-    stage_callbacks = training_callbacks(output_dir) + ([budget] if budget is not None else []) + list(callbacks)
+    train_data, val_data = build_datasets(run.recipe, run.train_source, run.val_source, list(model.output), run.seed)
+    compile_for_recipe(model, run.recipe, run.steps_per_epoch, initial_epoch * run.steps_per_epoch,
+                       run.jit_compile, run.run_eagerly)
+    budget = [run.budget] if run.budget is not None else []
     return model.fit(
         train_data,
         epochs=epochs,
         initial_epoch=initial_epoch,
-        steps_per_epoch=steps_per_epoch,
+        steps_per_epoch=run.steps_per_epoch,
         validation_data=val_data,
-        callbacks=stage_callbacks,
-        verbose=verbose,
+        callbacks=training_callbacks(output_dir) + budget + list(run.callbacks),
+        verbose=run.verbose,
     )
+
+
+def _run_recipe(recipe, overrides, variant, staged, weights):
+    """The recipe with `overrides` (those not None) applied, checked against the run's options."""
+    overrides = {key: value for key, value in overrides.items() if value is not None}
+    if isinstance(recipe, TrainingRecipe):
+        recipe = dataclasses.replace(recipe, **overrides)
+    else:
+        recipe = get_recipe(recipe, **overrides)
+    if variant not in VARIANTS:
+        raise PWOC3DError(f"unknown variant {variant!r}; choose one of {VARIANTS}")
+    if staged and variant != "full":
+        raise PWOC3DError(f"a staged start ends with the 'full' variant; got variant {variant!r}")
+    if staged and recipe.epochs < 2:
+        raise PWOC3DError(f"a staged start needs at least 2 epochs, got {recipe.epochs}")
+    if recipe.pretrained and weights is None:
+        raise PWOC3DError(
+            f"recipe {recipe.name!r} fine-tunes the {recipe.pretrained!r} weights; pass them as weights (--weights)"
+        )
+    return recipe
 
 
 def train(
@@ -173,40 +217,31 @@ def train(
         FileNotFoundError: `data_root` or `weights` is missing.
     """
     overrides = {"epochs": epochs, "steps_per_epoch": steps_per_epoch, "batch_size": batch_size, "loss": loss}
-    overrides = {key: value for key, value in overrides.items() if value is not None}
-    if isinstance(recipe, TrainingRecipe):
-        recipe = dataclasses.replace(recipe, **overrides)
-    else:
-        recipe = get_recipe(recipe, **overrides)
-    if variant not in VARIANTS:
-        raise PWOC3DError(f"unknown variant {variant!r}; choose one of {VARIANTS}")
-    if staged and variant != "full":
-        raise PWOC3DError(f"a staged start ends with the 'full' variant; got variant {variant!r}")
-    if staged and recipe.epochs < 2:
-        raise PWOC3DError(f"a staged start needs at least 2 epochs, got {recipe.epochs}")
-    if recipe.pretrained and weights is None:
-        raise PWOC3DError(
-            f"recipe {recipe.name!r} fine-tunes the {recipe.pretrained!r} weights; pass them as weights (--weights)"
-        )
+    recipe = _run_recipe(recipe, overrides, variant, staged, weights)
     check_output_folder(output_dir, "training output")
     train_source, val_source = recipe_sources(recipe, data_root, seed)
-    steps = recipe.steps_per_epoch or max(1, len(train_source) // recipe.batch_size)
-    budget = TimeBudget(time_budget) if time_budget is not None else None
-    stage = dict(train_source=train_source, val_source=val_source, steps_per_epoch=steps, seed=seed,
-                 verbose=verbose, budget=budget, callbacks=callbacks, jit_compile=jit_compile,
-                 run_eagerly=run_eagerly)
+    run = TrainingRun(
+        recipe=recipe,
+        train_source=train_source,
+        val_source=val_source,
+        steps_per_epoch=recipe.steps_per_epoch or max(1, len(train_source) // recipe.batch_size),
+        seed=seed,
+        verbose=verbose,
+        budget=TimeBudget(time_budget) if time_budget is not None else None,
+        callbacks=tuple(callbacks),
+        jit_compile=jit_compile,
+        run_eagerly=run_eagerly,
+    )
 
     first_epoch = 0
     model = build_model("fpn" if staged else variant, recipe.mean_pixel, weights)
     if staged:
         first_epoch = recipe.epochs // 2
-        history = _fit_stage(model, recipe, output_dir=os.path.join(output_dir, STAGE_ONE_FOLDER),
-                             epochs=first_epoch, initial_epoch=0, **stage)
-        if budget is not None and budget.stopped:
+        history = _fit_stage(model, run, os.path.join(output_dir, STAGE_ONE_FOLDER), first_epoch, initial_epoch=0)
+        if run.budget is not None and run.budget.stopped:
             return model, history
         full = build_model("full", recipe.mean_pixel)
         copy_shared_weights(model, full)
         model = full
-    history = _fit_stage(model, recipe, output_dir=output_dir, epochs=recipe.epochs, initial_epoch=first_epoch,
-                         **stage)
+    history = _fit_stage(model, run, output_dir, recipe.epochs, initial_epoch=first_epoch)
     return model, history
