@@ -50,7 +50,10 @@ def main():
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
-    from pwoc3d_keras.training import get_recipe, recipe_sources, score, train
+    from pwoc3d_keras.training.recipes import get_recipe
+    from pwoc3d_keras.training.scoring import score
+    from pwoc3d_keras.training.sources import recipe_sources
+    from pwoc3d_keras.training.trainer import train
     from pwoc3d_keras.training.evaluation import format_table
 
     model, history = train("synthetic", args.output, time_budget=args.minutes * 60.0, seed=args.seed, verbose=2)

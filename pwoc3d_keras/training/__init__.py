@@ -1,25 +1,11 @@
-"""Training and evaluation of PWOC-3D: data pipeline, losses, metrics, recipes and the fit driver."""
+"""Training and evaluation of PWOC-3D, one module per part; import what you use from its module.
 
-from pwoc3d_keras.training.callbacks import BEST_MONITOR, RunState, TimeBudget, training_callbacks
-from pwoc3d_keras.training.recipes import RECIPES, TrainingRecipe, get_recipe
-from pwoc3d_keras.training.scoring import score
-from pwoc3d_keras.training.sources import dataset_split, recipe_sources
-from pwoc3d_keras.training.staging import copy_shared_weights
-from pwoc3d_keras.training.trainer import build_model, compile_for_recipe, train
+`recipes` (the authors' training recipes), `sources` (a recipe's or a split's
+dataset sequences), `pipeline` and `augmentation` (`tf.data`), `losses`,
+`metrics`, `callbacks` and `backup` (the run folder), `staging`, `trainer`
+(`train`, the fit driver), `evaluation` and `scoring` (tables of EPE and
+outlier rates).
 
-__all__ = [
-    "BEST_MONITOR",
-    "RECIPES",
-    "RunState",
-    "TimeBudget",
-    "TrainingRecipe",
-    "build_model",
-    "compile_for_recipe",
-    "copy_shared_weights",
-    "dataset_split",
-    "get_recipe",
-    "recipe_sources",
-    "score",
-    "train",
-    "training_callbacks",
-]
+Nothing is imported here, so that the command line reads the recipes without
+loading Keras.
+"""

@@ -9,15 +9,14 @@ them, and become steps once the number of steps per epoch is known.
 
 import dataclasses
 
-import keras
-
 from pwoc3d_keras.constants import MEAN_PIXELS
 from pwoc3d_keras.errors import PWOC3DError
 
 DATASETS = ("synthetic", "flyingthings3d", "kitti")
 # "authors" and "paper" are the multi-scale variants of `losses.multiscale_loss`;
-# "fine_tuning" is `losses.FineTuningLoss` on the "scene_flow" output.
-LOSSES = ("authors", "paper", "fine_tuning")
+# FINE_TUNING_LOSS is `losses.FineTuningLoss` on the scene flow output.
+FINE_TUNING_LOSS = "fine_tuning"
+LOSSES = ("authors", "paper", FINE_TUNING_LOSS)
 OPTIMIZERS = ("adam", "adamw")
 # "piecewise": constant rates changing at the boundary epochs (the authors').
 # "warmup_cosine": from 0 linearly up to learning_rates[0] until the one boundary
@@ -106,7 +105,7 @@ class TrainingRecipe:
             )
         if self.weight_decay and self.optimizer != "adamw":
             raise PWOC3DError(f"recipe {self.name!r}: weight_decay needs the 'adamw' optimizer, got {self.optimizer!r}")
-        if self.loss_weights is not None and (self.loss == "fine_tuning" or len(self.loss_weights) != 5):
+        if self.loss_weights is not None and (self.loss == FINE_TUNING_LOSS or len(self.loss_weights) != 5):
             raise PWOC3DError(
                 f"recipe {self.name!r}: loss_weights are the 5 weights of a multi-scale loss (levels 6..2); "
                 f"got {self.loss_weights} with loss {self.loss!r}"
@@ -132,6 +131,10 @@ class TrainingRecipe:
         "warmup_cosine": `keras.optimizers.schedules.CosineDecay` with its
         linear warm-up from 0.
         """
+        # Imported here, not at the top: the command line's parser reads the
+        # recipes and must start without Keras (and TensorFlow).
+        import keras
+
         if self.schedule == "warmup_cosine":
             peak, final = (float(rate) for rate in self.learning_rates)
             warmup_steps = int(self.boundary_epochs[0] * steps_per_epoch)

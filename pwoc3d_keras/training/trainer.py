@@ -29,7 +29,7 @@ from pwoc3d_keras.training.callbacks import TimeBudget, training_callbacks
 from pwoc3d_keras.training.losses import FineTuningLoss, multiscale_loss
 from pwoc3d_keras.training.metrics import scene_flow_metrics
 from pwoc3d_keras.training.pipeline import make_dataset
-from pwoc3d_keras.training.recipes import TrainingRecipe, get_recipe
+from pwoc3d_keras.training.recipes import FINE_TUNING_LOSS, TrainingRecipe, get_recipe
 from pwoc3d_keras.training.sources import recipe_sources
 from pwoc3d_keras.training.staging import copy_shared_weights
 
@@ -63,7 +63,7 @@ def compile_for_recipe(model, recipe, steps_per_epoch, initial_step=0, jit_compi
         optimizer = keras.optimizers.AdamW(rate, weight_decay=recipe.weight_decay, global_clipnorm=recipe.clipnorm)
     else:
         optimizer = keras.optimizers.Adam(rate, global_clipnorm=recipe.clipnorm)
-    if recipe.loss == "fine_tuning":
+    if recipe.loss == FINE_TUNING_LOSS:
         losses, loss_weights = {PRED_SCENE_FLOW: FineTuningLoss()}, None
     else:
         losses, loss_weights = multiscale_loss(recipe.loss, recipe.loss_weights)

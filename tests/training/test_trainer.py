@@ -49,7 +49,7 @@ def test_fit_steps_lower_the_loss():
     assert losses[-1] < 0.8 * losses[0], losses
 
 
-def test_the_preset_chooses_adamw_its_decay_clipping_and_schedule():
+def test_the_recipe_chooses_adamw_its_decay_clipping_and_schedule():
     recipe = get_recipe("synthetic", optimizer="adamw", weight_decay=1e-4, clipnorm=1.0, schedule="warmup_cosine",
                         learning_rates=(1e-3, 1e-5), boundary_epochs=(1,), epochs=4, steps_per_epoch=5)
     model = PWOC3D(PWOC3DConfig(variant="basic"))
