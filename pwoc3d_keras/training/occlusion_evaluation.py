@@ -24,9 +24,9 @@ import math
 import cv2
 import numpy as np
 
+from pwoc3d_keras.contract import OCCLUSION_VIEWS
 from pwoc3d_keras.training.evaluation import text_table
 
-MASK_VIEWS = ("right_t0", "left_t1", "right_t1")
 SCORE_BINS = 1000
 
 
@@ -63,18 +63,18 @@ class OcclusionEvaluator:
 
     Call `update` once per frame with the true visibility (height, width, 3)
     and the estimated soft visibility (h, w, 3) in [0, 1], both in the order of
-    `MASK_VIEWS`; the estimate may be at a lower resolution (level 2).
+    `OCCLUSION_VIEWS`; the estimate may be at a lower resolution (level 2).
     """
 
     def __init__(self):
-        self._positives = np.zeros((len(MASK_VIEWS), SCORE_BINS), np.int64)
-        self._negatives = np.zeros((len(MASK_VIEWS), SCORE_BINS), np.int64)
+        self._positives = np.zeros((len(OCCLUSION_VIEWS), SCORE_BINS), np.int64)
+        self._negatives = np.zeros((len(OCCLUSION_VIEWS), SCORE_BINS), np.int64)
         self.num_frames = 0
 
     def update(self, visibility, soft_visibility):
         visibility = np.asarray(visibility, np.float32)
         soft_visibility = np.asarray(soft_visibility, np.float32)
-        views = len(MASK_VIEWS)
+        views = len(OCCLUSION_VIEWS)
         if visibility.ndim != 3 or visibility.shape[-1] != views:
             raise ValueError(f"true visibility must have shape (height, width, {views}); got {visibility.shape}")
         if soft_visibility.ndim != 3 or soft_visibility.shape[-1] != views:
@@ -94,7 +94,7 @@ class OcclusionEvaluator:
     def results(self):
         """{"occlusion_auc_<view>": AUC, "occlusion_f1_<view>": best F1} per view; NaN where undefined."""
         results = {}
-        for index, view in enumerate(MASK_VIEWS):
+        for index, view in enumerate(OCCLUSION_VIEWS):
             results[f"occlusion_auc_{view}"] = roc_auc(self._positives[index], self._negatives[index])
             results[f"occlusion_f1_{view}"] = best_f1(self._positives[index], self._negatives[index])
         return results
@@ -102,7 +102,7 @@ class OcclusionEvaluator:
 
 def format_occlusion_table(results_by_method):
     """Text table: one row per method with masks, the AUC and best F1 of each; "" if no method has masks."""
-    columns = [(f"occlusion_{kind}_{view}", f"{label} {view}") for view in MASK_VIEWS
+    columns = [(f"occlusion_{kind}_{view}", f"{label} {view}") for view in OCCLUSION_VIEWS
                for kind, label in (("auc", "AUC"), ("f1", "F1"))]
     rows = [["occlusion", *(header for _, header in columns)]]
     for method, results in results_by_method.items():

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
+from pwoc3d_keras.contract import OCCLUSION_VIEWS
 from pwoc3d_keras.training.occlusion_evaluation import (
-    MASK_VIEWS,
     SCORE_BINS,
     OcclusionEvaluator,
     format_occlusion_table,
@@ -46,7 +46,7 @@ def test_auc_and_f1_match_brute_force_pooled_over_frames():
     for visibility, soft in frames:
         evaluator.update(visibility, soft)
     results = evaluator.results()
-    for index, view in enumerate(MASK_VIEWS):
+    for index, view in enumerate(OCCLUSION_VIEWS):
         scores = np.concatenate([(1.0 - soft[..., index]).ravel() for _, soft in frames])
         occluded = np.concatenate([(visibility[..., index] <= 0.5).ravel() for visibility, _ in frames])
         scores = on_bin_grid(np.clip(scores, 0, 1 - 1e-9))
