@@ -45,8 +45,9 @@ class BilinearUpsampling(keras.initializers.Initializer):
         return spatial[:, :, None, None] * keras.ops.eye(shape[2], dtype=dtype)[None, None]
 
 
-def conv(filters, name, kernel_size=3, strides=1, dilation_rate=1, activation=leaky_relu):
-    """A 'same'-padded convolution with orthogonal initialisation."""
+def conv(filters, name, kernel_size=3, strides=1, dilation_rate=1, activation=leaky_relu,
+         kernel_initializer=None, bias_initializer="zeros"):
+    """A 'same'-padded convolution, orthogonal kernel and zero bias unless told otherwise."""
     return keras.layers.Conv2D(
         filters,
         kernel_size,
@@ -54,7 +55,8 @@ def conv(filters, name, kernel_size=3, strides=1, dilation_rate=1, activation=le
         padding="same",
         dilation_rate=dilation_rate,
         activation=activation,
-        kernel_initializer=_orthogonal(activation),
+        kernel_initializer=kernel_initializer or _orthogonal(activation),
+        bias_initializer=bias_initializer,
         name=name,
     )
 

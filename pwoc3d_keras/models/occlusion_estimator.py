@@ -4,6 +4,13 @@ import keras
 
 from pwoc3d_keras.models.convolutions import conv, upconv
 
+# A new mask starts as "everything visible", sigmoid(2) = 0.88 at every pixel:
+# with the authors' random kernel it would be a random 0.3..0.7 at each pixel,
+# multiplicative noise on every warped map and cost volume until it is learnt,
+# and the "fpn" weights of a staged start would see their inputs halved.
+# Initialisation only: loaded weights replace it.
+VISIBLE_LOGIT = 2.0
+
 
 def occlusion_estimator(level, input_channels):
     """Estimate a soft visibility mask of one warped feature map.
@@ -19,13 +26,16 @@ def occlusion_estimator(level, input_channels):
     Outputs: at level 2 the mask (batch, h, w, 1); above it `(mask, up_feat,
     up_mask)` with sigmoid 4x4 stride-2 transposed convolutions of the
     16-channel features and of the mask, each (batch, 2h, 2w, 1).
+
+    A new estimator's mask is sigmoid(`VISIBLE_LOGIT`) everywhere (zero kernel).
     """
     inputs = keras.Input(shape=(None, None, input_channels), name="features_and_warped")
     x = inputs
     for index, filters in enumerate((128, 96, 64, 32), start=1):
         x = conv(filters, f"conv{index}")(x)
     features = conv(16, "conv_features")(x)
-    mask = conv(1, "conv_mask", activation="sigmoid")(features)
+    mask = conv(1, "conv_mask", activation="sigmoid", kernel_initializer="zeros",
+                bias_initializer=keras.initializers.Constant(VISIBLE_LOGIT))(features)
     name = f"occlusion_estimator_{level}"
     if level == 2:
         return keras.Model(inputs, mask, name=name)

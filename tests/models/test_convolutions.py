@@ -16,6 +16,7 @@ from pwoc3d_keras.data.synthetic import SyntheticScenes
 from pwoc3d_keras.layers.preprocessing import resize_bilinear
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig
 from pwoc3d_keras.models.convolutions import BilinearUpsampling, upconv
+from pwoc3d_keras.models.occlusion_estimator import VISIBLE_LOGIT
 
 pytestmark = pytest.mark.multibackend
 
@@ -63,3 +64,12 @@ def test_fresh_estimates_upsample_bilinearly():
 def test_bilinear_upsampling_names_a_wrong_shape():
     with pytest.raises(ValueError, match=r"\(4, 4, C, C\) kernel; got shape \(4, 4, 32, 4\)"):
         BilinearUpsampling()((4, 4, 32, 4))
+
+
+def test_fresh_occlusion_masks_start_as_everything_visible():
+    """Not random 0.3..0.7 per pixel, which would be multiplicative noise on every cost volume."""
+    model = PWOC3D(PWOC3DConfig(variant="full"))
+    sample = SyntheticScenes(1, 64, 128, seed=4)[0]
+    masks = keras.ops.convert_to_numpy(model({key: sample[key][None] for key in IMAGE_KEYS})["occlusion"])
+    np.testing.assert_allclose(masks, 1.0 / (1.0 + np.exp(-VISIBLE_LOGIT)), rtol=1e-6)
+    assert masks.shape == (1, 16, 32, 3)
