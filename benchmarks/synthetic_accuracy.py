@@ -1,68 +1,101 @@
-"""Accuracy after a fixed training budget on the synthetic scenes, next to zero motion and OpenCV.
+"""Accuracy after fixed training budgets on the synthetic scenes: a learning curve, and Table I at equal budget.
 
-Trains PWOC-3D with the "synthetic" recipe for `--minutes` (through
-`pwoc3d_keras.training.train`), then scores the held-out synthetic scenes
-(the fixed validation seed) for the trained model, a classical OpenCV
-baseline and the zero-motion estimate, printed as one table:
+For each variant and each budget of M minutes, trains PWOC-3D from scratch
+with the "synthetic" recipe through `pwoc3d_keras.training.trainer.train`
+(the recipe stretched to M minutes, `TrainingRecipe.for_minutes`; the full
+variant with the recipe's staged start), then scores the held-out synthetic
+scenes (the fixed validation split) next to OpenCV SGBM + DIS and zero motion.
+Prints each run's table, then a summary (steps, SF %, EPE SF, D1-fg %, the
+occlusion AUC of the three masks) and writes a plot of SF % against minutes.
 
-    OpenCV: d0 = StereoSGBM(left_t0, right_t0); d1 = StereoSGBM(left_t1, right_t1)
-    carried to left_t0's grid along the flow; (u, v) = DISOpticalFlow(left_t0 -> left_t1).
+    # the learning curve of the default (full) model
+    python benchmarks/synthetic_accuracy.py --minutes 5 10 20 40
+    # the paper's Table I (basic, +FPN, +FPN+occlusion) after the same minutes
+    python benchmarks/synthetic_accuracy.py --minutes 10 --variants basic fpn full
 
-    python benchmarks/synthetic_accuracy.py [--minutes 30] [--output runs/synthetic_accuracy]
+Runs are resumed from their folders under --output, so an interrupted sweep
+continues where it stopped. Figures depend on the machine: it is printed first.
 """
 
 import argparse
+import csv
+import os
 
-import cv2
-import numpy as np
+from machine import describe
 
-NUM_DISPARITIES = 64
-
-
-def _gray(image):
-    return cv2.cvtColor(np.round(image * 255).astype(np.uint8), cv2.COLOR_RGB2GRAY)
+VARIANT_ROWS = {"basic": "basic", "fpn": "+FPN", "full": "+FPN +Occ"}
 
 
-def _disparity(matcher, left, right):
-    disparity = matcher.compute(_gray(left), _gray(right)).astype(np.float32) / 16.0
-    return np.maximum(disparity, 0.0)
+def _steps_trained(run_folder):
+    """Optimizer steps recorded in the run's training logs (both stages of a staged run)."""
+    from pwoc3d_keras.training.callbacks import TRAINING_LOG
+    from pwoc3d_keras.training.trainer import STAGE_ONE_FOLDER
 
-
-def opencv_scene_flow(sample):
-    """(height, width, 4) u, v, d0, d1 of the classical baseline for one sample."""
-    matcher = cv2.StereoSGBM_create(minDisparity=0, numDisparities=NUM_DISPARITIES, blockSize=5,
-                                    P1=8 * 25, P2=32 * 25, uniquenessRatio=5, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
-    flow = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc(
-        _gray(sample["left_t0"]), _gray(sample["left_t1"]), None)
-    d0 = _disparity(matcher, sample["left_t0"], sample["right_t0"])
-    disparity_t1 = _disparity(matcher, sample["left_t1"], sample["right_t1"])
-    height, width = d0.shape
-    x, y = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
-    d1 = cv2.remap(disparity_t1, x + flow[..., 0], y + flow[..., 1], cv2.INTER_LINEAR,
-                   borderMode=cv2.BORDER_REPLICATE)
-    return np.dstack([flow, d0, d1]).astype(np.float32)
+    epochs = 0
+    for folder in (os.path.join(run_folder, STAGE_ONE_FOLDER), run_folder):
+        log = os.path.join(folder, TRAINING_LOG)
+        if os.path.exists(log):
+            with open(log, newline="") as f:
+                epochs += sum(1 for _ in csv.DictReader(f))
+    return epochs
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--minutes", type=float, default=30.0, help="training budget (default 30)")
-    parser.add_argument("--output", default="runs/synthetic_accuracy", help="run folder (resumed if it exists)")
+    parser.add_argument("--minutes", type=float, nargs="+", default=[10.0],
+                        help="training budgets in minutes of wall time, one run each (default 10)")
+    parser.add_argument("--variants", nargs="+", default=["full"], choices=tuple(VARIANT_ROWS),
+                        help="network variants, one run per budget each (default full)")
+    parser.add_argument("--output", default="runs/synthetic_accuracy", help="folder of the runs (resumed)")
+    parser.add_argument("--plot", help="PNG of SF %% against minutes (default OUTPUT/learning_curve.png)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
+    print(describe())
 
+    from line_plot import save_line_plot
+    from pwoc3d_keras.training.evaluation import format_table, text_table
+    from pwoc3d_keras.contract import OCCLUSION_VIEWS
+    from pwoc3d_keras.training.occlusion_evaluation import format_occlusion_table
+    from pwoc3d_keras.training.opencv_baseline import OPENCV_ROW, opencv_scene_flow
     from pwoc3d_keras.training.recipes import get_recipe
-    from pwoc3d_keras.training.scoring import score
+    from pwoc3d_keras.training.scoring import MODEL_ROW, ZERO_ROW, score
     from pwoc3d_keras.training.sources import recipe_sources
     from pwoc3d_keras.training.trainer import train
-    from pwoc3d_keras.training.evaluation import format_table
 
-    model, history = train("synthetic", args.output, time_budget=args.minutes * 60.0, seed=args.seed, verbose=2)
-    epochs = len(history.history.get("loss", []))
     recipe = get_recipe("synthetic")
     _, val_source = recipe_sources(recipe)
-    print(f"\nheld-out synthetic scenes: {len(val_source)}; epochs trained in this run: {epochs} "
-          f"(at most {epochs * recipe.steps_per_epoch} steps of batch {recipe.batch_size})")
-    print(format_table(score(model, val_source, methods={"OpenCV SGBM + DIS": opencv_scene_flow})))
+    references = score(None, val_source, methods={OPENCV_ROW: opencv_scene_flow}, verbose=0)
+    summary = [["variant", "minutes", "epochs", "SF %", "EPE SF", "D1-fg %", "SF-fg %",
+                *(f"AUC {view}" for view in OCCLUSION_VIEWS)]]
+    curves = {}
+    for variant in args.variants:
+        for minutes in args.minutes:
+            folder = os.path.join(args.output, f"{variant}_{minutes:g}min")
+            print(f"\n== {VARIANT_ROWS[variant]} ({variant}), {minutes:g} minutes: {folder}")
+            model, _ = train("synthetic", folder, variant=variant, time_budget=minutes * 60.0, seed=args.seed,
+                             verbose=2)
+            results = score(model, val_source, verbose=0)
+            ours = results[MODEL_ROW]
+            print(format_table({MODEL_ROW: ours, OPENCV_ROW: references[OPENCV_ROW], ZERO_ROW: references[ZERO_ROW]}))
+            print(format_occlusion_table(results))
+            summary.append([VARIANT_ROWS[variant], f"{minutes:g}", str(_steps_trained(folder)),
+                            *(f"{ours[key]:.2f}" for key in ("outliers_sf", "epe_sf", "outliers_d1_fg",
+                                                             "outliers_sf_fg")),
+                            *(f"{ours[f'occlusion_auc_{view}']:.3f}" if f"occlusion_auc_{view}" in ours else "n/a"
+                              for view in OCCLUSION_VIEWS)])
+            xs, ys = curves.setdefault(f"{VARIANT_ROWS[variant]} SF %", ([], []))
+            xs.append(minutes)
+            ys.append(ours["outliers_sf"])
+    for method in (OPENCV_ROW, ZERO_ROW):
+        row = references[method]
+        summary.append([method, "-", "-", *(f"{row[key]:.2f}" for key in ("outliers_sf", "epe_sf", "outliers_d1_fg",
+                                                                         "outliers_sf_fg")), "-", "-", "-"])
+    print("\n" + text_table(summary))
+    plot = args.plot or os.path.join(args.output, "learning_curve.png")
+    save_line_plot(plot, curves, "minutes of training (wall time)", "SF outliers %",
+                   "PWOC-3D on the held-out synthetic scenes",
+                   {method: references[method]["outliers_sf"] for method in (ZERO_ROW, OPENCV_ROW)})
+    print(f"plot: {plot}")
 
 
 if __name__ == "__main__":

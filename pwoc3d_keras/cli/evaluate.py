@@ -32,6 +32,7 @@ def run(args):
     from pwoc3d_keras.errors import PWOC3DError
     from pwoc3d_keras.models import load_pwoc3d
     from pwoc3d_keras.training.evaluation import format_table
+    from pwoc3d_keras.training.occlusion_evaluation import format_occlusion_table
     from pwoc3d_keras.training.scoring import score
     from pwoc3d_keras.training.sources import dataset_split
 
@@ -41,5 +42,9 @@ def run(args):
     model = load_pwoc3d(args.weights)
     frames = len(source) if args.limit is None else min(args.limit, len(source))
     print(f"scoring {args.weights} on {args.dataset} {args.split} ({frames} frames)")
-    print(format_table(score(model, source, limit=args.limit)))
+    results = score(model, source, limit=args.limit)
+    print(format_table(results))
+    occlusion = format_occlusion_table(results)
+    if occlusion:
+        print(f"\n{occlusion}")
     return EXIT_OK

@@ -1,5 +1,6 @@
 """`pwoc3d train`: train PWOC-3D with a recipe, then score and picture the result."""
 
+import argparse
 import os
 
 from pwoc3d_keras.cli import EXIT_OK
@@ -40,10 +41,12 @@ def add_parser(subparsers):
     parser.add_argument("--loss", choices=LOSSES,
                         help="loss: the authors' or the paper's multi-scale weights, or the fine-tuning loss "
                              "(default: the recipe's)")
-    parser.add_argument("--staged", action="store_true",
-                        help="train without occlusion for the first half of the epochs, then with it")
+    parser.add_argument("--staged", action=argparse.BooleanOptionalAction, default=None,
+                        help="train the full variant without occlusion first, then with it (default: the "
+                             "recipe's choice; synthetic stages, the authors' recipes do not)")
     parser.add_argument("--time-budget", type=float, metavar="MINUTES",
-                        help="stop after this many minutes (default: the recipe's; 0 for none)")
+                        help="stop after this many minutes (default: the recipe's; 0 for none); the synthetic "
+                             "recipe stretches its schedule to the budget unless --epochs is given")
     parser.add_argument("--seed", type=int, default=0, help="seed of data order, augmentation, scenes (default 0)")
     parser.set_defaults(run=run)
 
@@ -72,6 +75,8 @@ def run(args):
     from pwoc3d_keras.io.atomic import atomic_open
     from pwoc3d_keras.training.callbacks import BEST_WEIGHTS, TRAINING_LOG, tensorboard_available
     from pwoc3d_keras.training.evaluation import format_table
+    from pwoc3d_keras.training.occlusion_evaluation import format_occlusion_table
+    from pwoc3d_keras.training.opencv_baseline import OPENCV_ROW, opencv_scene_flow
     from pwoc3d_keras.training.recipes import get_recipe
     from pwoc3d_keras.training.scoring import score
     from pwoc3d_keras.training.sources import recipe_sources
@@ -87,13 +92,17 @@ def run(args):
     )
     _, val_source = recipe_sources(recipe, args.data_root, args.seed)
     print(f"\nscoring the trained model on the {recipe.name} validation split ({len(val_source)} frames)")
-    table = format_table(score(model, val_source))
+    # On the synthetic scenes, which have no published results, the classical
+    # baseline shows what a good table looks like.
+    baseline = {OPENCV_ROW: opencv_scene_flow} if recipe.dataset == "synthetic" else None
+    results = score(model, val_source, methods=baseline)
+    table = "\n\n".join(part for part in (format_table(results), format_occlusion_table(results)) if part)
     print(table)
-    results = os.path.join(output, "results.txt")
-    with atomic_open(results, "w") as f:
+    results_file = os.path.join(output, "results.txt")
+    with atomic_open(results_file, "w") as f:
         f.write(table + "\n")
     pictures = _save_pictures(model, val_source[0], os.path.join(output, PICTURE_FOLDER))
-    print(f"\nresults table:  {results}")
+    print(f"\nresults table:  {results_file}")
     print(f"best weights:   {os.path.join(output, BEST_WEIGHTS)}")
     print(f"training log:   {os.path.join(output, TRAINING_LOG)}")
     if tensorboard_available():

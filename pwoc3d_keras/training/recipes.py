@@ -54,6 +54,10 @@ class TrainingRecipe:
         frame_size: synthetic only: (height, width) of the rendered scenes.
         synthetic_size: synthetic only: (train samples, validation samples).
         time_budget_minutes: default wall-clock budget, or None for the full recipe.
+            A recipe with one is sized to it: `for_minutes` stretches its epochs
+            to another budget.
+        staged: train the "full" variant with a staged start (`trainer.train`) by default.
+        stage_one_epochs: epochs of a staged start's first ("fpn") stage; None for half.
     """
 
     name: str
@@ -81,6 +85,8 @@ class TrainingRecipe:
     optimizer: str = "adam"
     weight_decay: float = 0.0
     clipnorm: float | None = None
+    staged: bool = False
+    stage_one_epochs: int | None = None
 
     def __post_init__(self):
         if self.dataset not in DATASETS:
@@ -119,6 +125,37 @@ class TrainingRecipe:
                 raise PWOC3DError(f"recipe {self.name!r}: {field} must be >= 1, got {getattr(self, field)}")
         if self.steps_per_epoch is not None and self.steps_per_epoch < 1:
             raise PWOC3DError(f"recipe {self.name!r}: steps_per_epoch must be >= 1, got {self.steps_per_epoch}")
+        if self.stage_one_epochs is not None and not 1 <= self.stage_one_epochs < self.epochs:
+            raise PWOC3DError(
+                f"recipe {self.name!r}: stage_one_epochs must be in [1, {self.epochs}), got {self.stage_one_epochs}"
+            )
+
+    def for_minutes(self, minutes):
+        """This recipe stretched to a budget of `minutes`: `with_epochs` in proportion, at least 2.
+
+        Only for recipes sized to a budget (`time_budget_minutes`); the
+        schedule then ends when the budget does at the rate the recipe was
+        sized for, rather than being cut off in its middle.
+        """
+        if self.time_budget_minutes is None:
+            raise PWOC3DError(f"recipe {self.name!r} is not sized to a time budget; it has no for_minutes")
+        if minutes <= 0:
+            raise PWOC3DError(f"a time budget must be > 0 minutes, got {minutes}")
+        epochs = max(2, round(self.epochs * minutes / self.time_budget_minutes))
+        return dataclasses.replace(self.with_epochs(epochs), time_budget_minutes=float(minutes))
+
+    def with_epochs(self, epochs):
+        """This recipe over `epochs` epochs, its boundary epochs and first stage scaled alike.
+
+        Boundaries stay before the last epoch; the first stage keeps at least
+        one epoch and leaves one to the second (none with a single epoch).
+        """
+        factor = epochs / self.epochs
+        boundaries = tuple(max(0, min(epochs - 1, round(epoch * factor))) for epoch in self.boundary_epochs)
+        stage_one = self.stage_one_epochs
+        if stage_one is not None:
+            stage_one = None if epochs < 2 else min(epochs - 1, max(1, round(stage_one * factor)))
+        return dataclasses.replace(self, epochs=epochs, boundary_epochs=boundaries, stage_one_epochs=stage_one)
 
     def learning_rate_schedule(self, steps_per_epoch):
         """The rate as a function of the step.
@@ -190,6 +227,14 @@ RECIPES = {
     # The default: scenes rendered on the fly (fresh ones every step), small
     # enough that a few minutes on two CPU cores visibly beat zero motion. A
     # higher rate than the authors' makes the most of the short budget.
+    # The default, sized to 10 minutes of wall time on two CPU cores (8.5 of
+    # them training; the rest starts up, scores and draws): fresh scenes every
+    # step, the staged start (fpn, then full for the last 2 epochs), AdamW with
+    # a warm-up and a cosine decay, and clipping (docs/training.md has the
+    # measurements behind each choice). No photometric augmentation and no
+    # temporal flip: on these low-contrast textures the authors' augmentation
+    # (contrast down to 0.2x, noise up to 0.04) kept a 1000-step run at the
+    # mean estimate, where the same run without it learned to match.
     "synthetic": TrainingRecipe(
         name="synthetic",
         dataset="synthetic",
@@ -197,19 +242,25 @@ RECIPES = {
         val_split="val",
         batch_size=2,
         crop_size=None,
-        epochs=200,
-        steps_per_epoch=20,
-        learning_rates=(3e-4, 1e-4, 3e-5),
-        boundary_epochs=(100, 150),
+        epochs=12,
+        steps_per_epoch=50,
+        learning_rates=(1e-3, 1e-5),
+        boundary_epochs=(1,),
         loss="authors",
-        augment=True,
+        augment=False,
         vertical_flip=False,
-        temporal_flip=True,
+        temporal_flip=False,
         mean_pixel=MEAN_PIXELS["flyingthings3d"],
         validation_regions=("all", "bg", "fg"),
         frame_size=(128, 256),
         synthetic_size=(100_000, 16),
-        time_budget_minutes=5.0,
+        time_budget_minutes=8.5,
+        schedule="warmup_cosine",
+        optimizer="adamw",
+        weight_decay=1e-4,
+        clipnorm=1.0,
+        staged=True,
+        stage_one_epochs=10,
     ),
 }
 

@@ -3,9 +3,17 @@
 import numpy as np
 import keras
 
-from pwoc3d_keras.contract import GT_OBJECT_MAP, GT_SCENE_FLOW, GT_VALID, PRED_SCENE_FLOW
+from pwoc3d_keras.contract import (
+    GT_OBJECT_MAP,
+    GT_OCCLUSION,
+    GT_SCENE_FLOW,
+    GT_VALID,
+    PRED_OCCLUSION,
+    PRED_SCENE_FLOW,
+)
 from pwoc3d_keras.inference.predictor import Predictor
 from pwoc3d_keras.training.evaluation import SceneFlowEvaluator
+from pwoc3d_keras.training.occlusion_evaluation import OcclusionEvaluator
 
 MODEL_ROW = "PWOC-3D"
 ZERO_ROW = "zero motion"
@@ -25,14 +33,24 @@ def score(model, source, limit=None, methods=None, verbose=1):
 
     Returns:
         {row name: SceneFlowEvaluator.results()} for `evaluation.format_table`,
-        "PWOC-3D" first, "zero motion" last.
+        "PWOC-3D" first, "zero motion" last. Where the samples carry true
+        occlusion masks and the model estimates them, the model's row also
+        holds `OcclusionEvaluator.results()` (`format_occlusion_table`).
     """
     if GT_SCENE_FLOW not in source.sample_keys:
         raise ValueError(f"the samples carry no ground truth (keys {tuple(source.sample_keys)}); choose a split with it")
     estimators = {}
+    occlusion = OcclusionEvaluator() if GT_OCCLUSION in source.sample_keys else None
     if model is not None:
         predictor = Predictor(model)
-        estimators[MODEL_ROW] = lambda sample: predictor.predict_batch([sample])[0][PRED_SCENE_FLOW]
+
+        def estimate(sample):
+            result = predictor.predict_batch([sample])[0]
+            if occlusion is not None and PRED_OCCLUSION in result:
+                occlusion.update(sample[GT_OCCLUSION], result[PRED_OCCLUSION])
+            return result[PRED_SCENE_FLOW]
+
+        estimators[MODEL_ROW] = estimate
     estimators.update(methods or {})
     estimators[ZERO_ROW] = lambda sample: np.zeros_like(sample[GT_SCENE_FLOW])
     evaluators = {name: SceneFlowEvaluator() for name in estimators}
@@ -44,4 +62,7 @@ def score(model, source, limit=None, methods=None, verbose=1):
         for name, estimate in estimators.items():
             evaluators[name].update(sample[GT_SCENE_FLOW], sample[GT_VALID], estimate(sample), foreground)
         progress.update(index + 1)
-    return {name: evaluator.results() for name, evaluator in evaluators.items()}
+    results = {name: evaluator.results() for name, evaluator in evaluators.items()}
+    if occlusion is not None and occlusion.num_frames:
+        results[MODEL_ROW].update(occlusion.results())
+    return results

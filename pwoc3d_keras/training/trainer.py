@@ -6,10 +6,11 @@ Adam with the recipe's learning-rate schedule, its loss and the KITTI metrics on
 output folder then holds the backup (a rerun resumes at the next unfinished
 epoch), the best weights, a CSV log and TensorBoard logs.
 
-Staged start (`staged=True`), the authors' advice for training from scratch:
-the occlusion estimator is unstable on the weak features of an untrained
-network, so the first half of the epochs trains the "fpn" variant (no
-occlusion) in `output_dir/stage_fpn`, then a "full" model receives every
+Staged start (`staged=True`, or the recipe's `staged`), the authors' advice
+for training from scratch: the occlusion estimator is unstable on the weak
+features of an untrained network, so the first half of the epochs (or the
+recipe's `stage_one_epochs`) trains the "fpn" variant (no occlusion) in
+`output_dir/stage_fpn`, then a "full" model receives every
 weight the two share (`staging.copy_shared_weights`, checked) and the
 remaining epochs train it with occlusion in `output_dir`, the learning-rate
 schedule continuing where the first stage left it.
@@ -144,15 +145,25 @@ def _fit_stage(model, run, output_dir, epochs, initial_epoch):
     )
 
 
-def _run_recipe(recipe, overrides, variant, staged, weights):
-    """The recipe with `overrides` (those not None) applied, checked against the run's options."""
+def _run_recipe(recipe, overrides, variant, staged, weights, time_budget):
+    """(recipe with `overrides` (those not None) applied, whether to stage), checked against the run's options.
+
+    A recipe sized to a time budget is scaled as a whole: to the epochs given,
+    else to `time_budget`.
+    """
     overrides = {key: value for key, value in overrides.items() if value is not None}
-    if isinstance(recipe, TrainingRecipe):
-        recipe = dataclasses.replace(recipe, **overrides)
-    else:
-        recipe = get_recipe(recipe, **overrides)
+    if not isinstance(recipe, TrainingRecipe):
+        recipe = get_recipe(recipe)
+    if recipe.time_budget_minutes is not None:
+        if "epochs" in overrides:
+            recipe = recipe.with_epochs(overrides.pop("epochs"))
+        elif time_budget is not None:
+            recipe = recipe.for_minutes(time_budget / 60.0)
+    recipe = dataclasses.replace(recipe, **overrides)
     if variant not in VARIANTS:
         raise PWOC3DError(f"unknown variant {variant!r}; choose one of {VARIANTS}")
+    if staged is None:
+        staged = recipe.staged and variant == "full"
     if staged and variant != "full":
         raise PWOC3DError(f"a staged start ends with the 'full' variant; got variant {variant!r}")
     if staged and recipe.epochs < 2:
@@ -161,7 +172,7 @@ def _run_recipe(recipe, overrides, variant, staged, weights):
         raise PWOC3DError(
             f"recipe {recipe.name!r} fine-tunes the {recipe.pretrained!r} weights; pass them as weights (--weights)"
         )
-    return recipe
+    return recipe, staged
 
 
 def train(
@@ -174,7 +185,7 @@ def train(
     steps_per_epoch=None,
     batch_size=None,
     loss=None,
-    staged=False,
+    staged=None,
     time_budget=None,
     seed=0,
     verbose="auto",
@@ -194,10 +205,14 @@ def train(
             recipes that fine-tune (`recipe.pretrained`).
         epochs, steps_per_epoch, batch_size, loss: override the recipe's
             (`loss`: "authors", "paper" or "fine_tuning").
-        staged: train "fpn" for the first half of the epochs, then "full"
-            (see the module docstring); needs `variant="full"`.
+        staged: train "fpn" for the first half of the epochs (or the recipe's
+            `stage_one_epochs`), then "full" (see the module docstring); needs
+            `variant="full"`. None: the recipe's `staged` for the "full" variant.
         time_budget: seconds of wall-clock time after which training stops at
             the end of a step (the epoch still validates and is backed up), or None.
+            A recipe sized to a budget (`time_budget_minutes`) is stretched to it
+            (`TrainingRecipe.for_minutes`) unless `epochs` is given, and to
+            `epochs` if it is (`TrainingRecipe.with_epochs`).
         seed: seed of the shuffle, crops, augmentation and synthetic scenes.
         verbose: as `keras.Model.fit`.
         callbacks: further Keras callbacks, run after the driver's own.
@@ -217,7 +232,7 @@ def train(
         FileNotFoundError: `data_root` or `weights` is missing.
     """
     overrides = {"epochs": epochs, "steps_per_epoch": steps_per_epoch, "batch_size": batch_size, "loss": loss}
-    recipe = _run_recipe(recipe, overrides, variant, staged, weights)
+    recipe, staged = _run_recipe(recipe, overrides, variant, staged, weights, time_budget)
     check_output_folder(output_dir, "training output")
     train_source, val_source = recipe_sources(recipe, data_root, seed)
     run = TrainingRun(
@@ -236,7 +251,7 @@ def train(
     first_epoch = 0
     model = build_model("fpn" if staged else variant, recipe.mean_pixel, weights)
     if staged:
-        first_epoch = recipe.epochs // 2
+        first_epoch = recipe.stage_one_epochs or recipe.epochs // 2
         history = _fit_stage(model, run, os.path.join(output_dir, STAGE_ONE_FOLDER), first_epoch, initial_epoch=0)
         if run.budget is not None and run.budget.stopped:
             return model, history

@@ -21,6 +21,7 @@ def test_tiny_run_writes_everything(tmp_path, monkeypatch, capsys):
     table = (output / "results.txt").read_text()
     assert table.splitlines()[0].split()[:3] == ["method", "EPE", "D1"]
     assert "PWOC-3D" in table and "zero motion" in table and "SF-fg %" in table
+    assert "OpenCV SGBM + DIS" in table
     assert table.strip() in out
     assert (output / "best.weights.h5").is_file()
     assert (output / "training_log.csv").read_text().count("\n") == 2

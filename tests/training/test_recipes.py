@@ -40,7 +40,7 @@ def test_recipes_match_the_authors():
 
 
 def test_constant_rate_without_boundaries():
-    recipe = get_recipe("synthetic", learning_rates=(1e-3,), boundary_epochs=())
+    recipe = get_recipe("synthetic", learning_rates=(1e-3,), boundary_epochs=(), schedule="piecewise")
     assert recipe.learning_rate_schedule(steps_per_epoch=5) == 1e-3
 
 
@@ -67,7 +67,7 @@ def test_bad_recipes_are_named(name, overrides, message):
 
 def test_warmup_cosine_rises_linearly_then_falls_along_a_cosine_to_the_final_rate():
     recipe = get_recipe("synthetic", schedule="warmup_cosine", learning_rates=(1e-3, 1e-5), boundary_epochs=(1,),
-                        epochs=5, steps_per_epoch=10)
+                        epochs=5, steps_per_epoch=10, stage_one_epochs=None)
     schedule = recipe.learning_rate_schedule(steps_per_epoch=10)
     assert _rate(schedule, 0) == 0.0
     assert _rate(schedule, 5) == pytest.approx(5e-4, rel=1e-5)
@@ -99,3 +99,27 @@ def test_the_authors_recipes_keep_adam_without_clipping_or_decay():
 def test_bad_optimizer_settings_are_named(overrides, message):
     with pytest.raises(PWOC3DError, match=message):
         get_recipe("synthetic", **overrides)
+
+
+def test_the_synthetic_recipe_stretches_to_a_budget():
+    recipe = RECIPES["synthetic"]
+    doubled = recipe.for_minutes(2 * recipe.time_budget_minutes)
+    assert (doubled.epochs, doubled.stage_one_epochs, doubled.boundary_epochs) == (
+        2 * recipe.epochs, 2 * recipe.stage_one_epochs, (2 * recipe.boundary_epochs[0],))
+    assert doubled.time_budget_minutes == 2 * recipe.time_budget_minutes
+    short = recipe.for_minutes(0.1)
+    # Never fewer than two epochs, and the full stage keeps at least one.
+    assert short.epochs == 2 and short.stage_one_epochs == 1 and short.boundary_epochs == (0,)
+    assert recipe.for_minutes(recipe.time_budget_minutes) == recipe
+    with pytest.raises(PWOC3DError, match="not sized to a time budget"):
+        RECIPES["flyingthings3d"].for_minutes(10)
+    with pytest.raises(PWOC3DError, match="must be > 0 minutes"):
+        recipe.for_minutes(0)
+
+
+def test_the_synthetic_recipe_stages_and_leaves_out_the_photometric_augmentation():
+    recipe = RECIPES["synthetic"]
+    assert recipe.staged and 1 <= recipe.stage_one_epochs < recipe.epochs
+    assert not (recipe.augment or recipe.temporal_flip)
+    assert (recipe.optimizer, recipe.schedule) == ("adamw", "warmup_cosine")
+    assert not (RECIPES["flyingthings3d"].staged or RECIPES["kitti"].staged)

@@ -36,7 +36,7 @@ def _assert_layers_equal(actual, expected, skip=()):
 
 def test_fit_steps_lower_the_loss():
     """Ten compiled steps on one fixed batch at a high rate overfit it."""
-    recipe = get_recipe("synthetic", learning_rates=(1e-3,), boundary_epochs=())
+    recipe = get_recipe("synthetic", learning_rates=(1e-3,), boundary_epochs=(), schedule="piecewise")
     model = PWOC3D(PWOC3DConfig(variant="full"))
     source = dataset_split("synthetic", "train", synthetic_shape=(1, 64, 64))
     inputs, targets = next(iter(make_dataset(source, output_keys=list(model.output))))
@@ -51,7 +51,8 @@ def test_fit_steps_lower_the_loss():
 
 def test_the_recipe_chooses_adamw_its_decay_clipping_and_schedule():
     recipe = get_recipe("synthetic", optimizer="adamw", weight_decay=1e-4, clipnorm=1.0, schedule="warmup_cosine",
-                        learning_rates=(1e-3, 1e-5), boundary_epochs=(1,), epochs=4, steps_per_epoch=5)
+                        learning_rates=(1e-3, 1e-5), boundary_epochs=(1,), epochs=4, steps_per_epoch=5,
+                        stage_one_epochs=None)
     model = PWOC3D(PWOC3DConfig(variant="basic"))
     compile_for_recipe(model, recipe, steps_per_epoch=5)
     optimizer = model.optimizer
@@ -182,3 +183,18 @@ def test_bad_requests_are_named(tmp_path, kwargs, message):
 def test_missing_data_root_is_named(tmp_path):
     with pytest.raises(FileNotFoundError, match="nonexistent"):
         train(recipe="flyingthings3d", data_root=str(tmp_path / "nonexistent"), output_dir=str(tmp_path / "run"))
+
+
+def test_the_recipe_decides_staging_and_its_length_follows_the_budget():
+    from pwoc3d_keras.training.trainer import _run_recipe
+
+    synthetic = get_recipe("synthetic")
+    assert _run_recipe("synthetic", {}, "full", None, None, None) == (synthetic, True)
+    assert _run_recipe("synthetic", {}, "fpn", None, None, None)[1] is False
+    assert _run_recipe("synthetic", {}, "full", False, None, None)[1] is False
+    stretched, _ = _run_recipe("synthetic", {}, "full", None, None, 2 * 60 * synthetic.time_budget_minutes)
+    assert stretched.epochs == 2 * synthetic.epochs
+    fixed, _ = _run_recipe("synthetic", {"epochs": 3}, "full", None, None, 600.0)
+    assert fixed == synthetic.with_epochs(3) and (fixed.stage_one_epochs, fixed.boundary_epochs) == (2, (0,))
+    single, staged = _run_recipe("synthetic", {"epochs": 1}, "basic", None, None, None)
+    assert (single.epochs, single.stage_one_epochs, staged) == (1, None, False)
