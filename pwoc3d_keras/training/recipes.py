@@ -58,6 +58,8 @@ class TrainingRecipe:
             to another budget.
         staged: train the "full" variant with a staged start (`trainer.train`) by default.
         stage_one_epochs: epochs of a staged start's first ("fpn") stage; None for half.
+        stage_one_time_share: with a time budget, the share of it after which the
+            first stage ends even if its epochs are not done; None for no limit.
     """
 
     name: str
@@ -87,6 +89,7 @@ class TrainingRecipe:
     clipnorm: float | None = None
     staged: bool = False
     stage_one_epochs: int | None = None
+    stage_one_time_share: float | None = None
 
     def __post_init__(self):
         if self.dataset not in DATASETS:
@@ -125,6 +128,10 @@ class TrainingRecipe:
                 raise PWOC3DError(f"recipe {self.name!r}: {field} must be >= 1, got {getattr(self, field)}")
         if self.steps_per_epoch is not None and self.steps_per_epoch < 1:
             raise PWOC3DError(f"recipe {self.name!r}: steps_per_epoch must be >= 1, got {self.steps_per_epoch}")
+        if self.stage_one_time_share is not None and not 0 < self.stage_one_time_share < 1:
+            raise PWOC3DError(
+                f"recipe {self.name!r}: stage_one_time_share must be in (0, 1), got {self.stage_one_time_share}"
+            )
         if self.stage_one_epochs is not None and not 1 <= self.stage_one_epochs < self.epochs:
             raise PWOC3DError(
                 f"recipe {self.name!r}: stage_one_epochs must be in [1, {self.epochs}), got {self.stage_one_epochs}"
@@ -224,13 +231,11 @@ RECIPES = {
         validation_regions=("all", "bg", "fg"),
         pretrained="flyingthings3d",
     ),
-    # The default: scenes rendered on the fly (fresh ones every step), small
-    # enough that a few minutes on two CPU cores visibly beat zero motion. A
-    # higher rate than the authors' makes the most of the short budget.
     # The default, sized to 10 minutes of wall time on two CPU cores (8.5 of
     # them training; the rest starts up, scores and draws): fresh scenes every
-    # step, the staged start (fpn, then full for the last 2 epochs), AdamW with
-    # a warm-up and a cosine decay, and clipping (docs/training.md has the
+    # step, the staged start (fpn for 10 of the 12 epochs but at most 70 % of
+    # the budget, so that the full stage always runs), AdamW with a warm-up
+    # and a cosine decay, and clipping (docs/training.md has the
     # measurements behind each choice). No photometric augmentation and no
     # temporal flip: on these low-contrast textures the authors' augmentation
     # (contrast down to 0.2x, noise up to 0.04) kept a 1000-step run at the
@@ -261,6 +266,7 @@ RECIPES = {
         clipnorm=1.0,
         staged=True,
         stage_one_epochs=10,
+        stage_one_time_share=0.7,
     ),
 }
 

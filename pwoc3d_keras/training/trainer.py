@@ -13,7 +13,9 @@ recipe's `stage_one_epochs`) trains the "fpn" variant (no occlusion) in
 `output_dir/stage_fpn`, then a "full" model receives every
 weight the two share (`staging.copy_shared_weights`, checked) and the
 remaining epochs train it with occlusion in `output_dir`, the learning-rate
-schedule continuing where the first stage left it.
+schedule continuing where the first stage's epochs end. With a time budget and
+the recipe's `stage_one_time_share`, the first stage stops at that share of the
+budget even if its epochs are not done.
 """
 
 import dataclasses
@@ -128,12 +130,12 @@ class TrainingRun:
     run_eagerly: bool
 
 
-def _fit_stage(model, run, output_dir, epochs, initial_epoch):
+def _fit_stage(model, run, output_dir, epochs, initial_epoch, stage_budget=None):
     os.makedirs(output_dir, exist_ok=True)
     train_data, val_data = build_datasets(run.recipe, run.train_source, run.val_source, list(model.output), run.seed)
     compile_for_recipe(model, run.recipe, run.steps_per_epoch, initial_epoch * run.steps_per_epoch,
                        run.jit_compile, run.run_eagerly)
-    budget = [run.budget] if run.budget is not None else []
+    budget = [b for b in (run.budget, stage_budget) if b is not None]
     return model.fit(
         train_data,
         epochs=epochs,
@@ -252,7 +254,13 @@ def train(
     model = build_model("fpn" if staged else variant, recipe.mean_pixel, weights)
     if staged:
         first_epoch = recipe.stage_one_epochs or recipe.epochs // 2
-        history = _fit_stage(model, run, os.path.join(output_dir, STAGE_ONE_FOLDER), first_epoch, initial_epoch=0)
+        # The first stage's own deadline keeps time for the second, so a slow
+        # machine still ends with the occlusion-aware model.
+        stage_budget = None
+        if time_budget is not None and recipe.stage_one_time_share is not None:
+            stage_budget = TimeBudget(time_budget * recipe.stage_one_time_share)
+        history = _fit_stage(model, run, os.path.join(output_dir, STAGE_ONE_FOLDER), first_epoch, initial_epoch=0,
+                             stage_budget=stage_budget)
         if run.budget is not None and run.budget.stopped:
             return model, history
         full = build_model("full", recipe.mean_pixel)

@@ -1,6 +1,7 @@
 """The fit driver: training lowers the loss, runs resume, weights move between variants."""
 
 import csv
+import dataclasses
 
 import keras
 import numpy as np
@@ -14,7 +15,7 @@ from pwoc3d_keras.training.pipeline import make_dataset
 from pwoc3d_keras.training.recipes import get_recipe
 from pwoc3d_keras.training.sources import dataset_split
 from pwoc3d_keras.training.staging import copy_shared_weights
-from pwoc3d_keras.training.trainer import build_model, compile_for_recipe, train
+from pwoc3d_keras.training.trainer import STAGE_ONE_FOLDER, build_model, compile_for_recipe, train
 
 pytestmark = pytest.mark.multibackend
 
@@ -198,3 +199,14 @@ def test_the_recipe_decides_staging_and_its_length_follows_the_budget():
     assert fixed == synthetic.with_epochs(3) and (fixed.stage_one_epochs, fixed.boundary_epochs) == (2, (0,))
     single, staged = _run_recipe("synthetic", {"epochs": 1}, "basic", None, None, None)
     assert (single.epochs, single.stage_one_epochs, staged) == (1, None, False)
+
+
+def test_a_staged_run_out_of_its_first_share_still_trains_the_full_model(tmp_path):
+    recipe = dataclasses.replace(TINY, epochs=3, stage_one_epochs=2, stage_one_time_share=1e-6, boundary_epochs=(0,))
+    # The recipe's own budget: a sized recipe is stretched to any other.
+    model, _ = train(recipe=recipe, output_dir=str(tmp_path), variant="full",
+                     time_budget=60.0 * recipe.time_budget_minutes, verbose=0, run_eagerly=True)
+    assert model.pwoc3d_config.variant == "full"
+    # The fpn stage stopped after its first epoch's one step; the full stage ran its epoch.
+    assert _log_epochs(tmp_path / STAGE_ONE_FOLDER) == [0]
+    assert _log_epochs(tmp_path) == [2]
