@@ -45,10 +45,34 @@ class BilinearUpsampling(keras.initializers.Initializer):
         return spatial[:, :, None, None] * keras.ops.eye(shape[2], dtype=dtype)[None, None]
 
 
+@keras.saving.register_keras_serializable(package="pwoc3d")
+class SingleFilterConv2D(keras.layers.Conv2D):
+    """A one-filter `Conv2D` that PyTorch on the CPU can also train.
+
+    Keras hands PyTorch the (k, k, C, 1) kernel permuted to (1, C, k, k), a
+    view whose strides PyTorch reads as channels-last. Its CPU backward for a
+    single output channel (`slow_conv2d`) then stops with "grad_weight must be
+    contiguous", so a full model could not be trained under that backend.
+    There the kernel is convolved beside a zero second filter and the second
+    output channel dropped: the same numbers and gradients, and the two-filter
+    kernel is a new tensor in the layout PyTorch wants. Other backends run the
+    plain convolution.
+
+    Shapes: inputs (batch, height, width, C) -> outputs (batch, height, width, 1).
+    """
+
+    def convolution_op(self, inputs, kernel):
+        if keras.backend.backend() != "torch":
+            return super().convolution_op(inputs, kernel)
+        with_zero_filter = keras.ops.concatenate([kernel, keras.ops.zeros_like(kernel)], axis=-1)
+        return super().convolution_op(inputs, with_zero_filter)[..., :1]
+
+
 def conv(filters, name, kernel_size=3, strides=1, dilation_rate=1, activation=leaky_relu,
          kernel_initializer=None, bias_initializer="zeros"):
     """A 'same'-padded convolution, orthogonal kernel and zero bias unless told otherwise."""
-    return keras.layers.Conv2D(
+    layer_class = SingleFilterConv2D if filters == 1 else keras.layers.Conv2D
+    return layer_class(
         filters,
         kernel_size,
         strides=strides,

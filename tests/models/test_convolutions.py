@@ -15,7 +15,7 @@ from pwoc3d_keras.contract import IMAGE_KEYS
 from pwoc3d_keras.data.synthetic import SyntheticScenes
 from pwoc3d_keras.layers.preprocessing import resize_bilinear
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig
-from pwoc3d_keras.models.convolutions import BilinearUpsampling, upconv
+from pwoc3d_keras.models.convolutions import BilinearUpsampling, conv, upconv
 from pwoc3d_keras.models.occlusion_estimator import VISIBLE_LOGIT
 
 pytestmark = pytest.mark.multibackend
@@ -73,3 +73,27 @@ def test_fresh_occlusion_masks_start_as_everything_visible():
     masks = keras.ops.convert_to_numpy(model({key: sample[key][None] for key in IMAGE_KEYS})["occlusion"])
     np.testing.assert_allclose(masks, 1.0 / (1.0 + np.exp(-VISIBLE_LOGIT)), rtol=1e-6)
     assert masks.shape == (1, 16, 32, 3)
+
+
+def test_a_one_filter_convolution_trains_with_the_gradient_of_a_numpy_loop():
+    """The occlusion mask's conv: PyTorch's CPU backward refused Keras' one-filter kernel."""
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(2, 5, 6, 16)).astype(np.float32)
+    target = rng.normal(size=(2, 5, 6, 1)).astype(np.float32)
+    layer = conv(1, "conv_mask", activation=None)
+    model = keras.Sequential([keras.Input((5, 6, 16)), layer])
+    kernel = keras.ops.convert_to_numpy(layer.kernel).astype(np.float64)
+    padded = np.pad(x.astype(np.float64), ((0, 0), (1, 1), (1, 1), (0, 0)))
+    output = np.zeros(target.shape)
+    for dy in range(3):
+        for dx in range(3):
+            output += padded[:, dy:dy + 5, dx:dx + 6] @ kernel[dy, dx]
+    # mean squared error: d loss / d output = 2 (output - target) / N
+    residual = 2.0 * (output - target) / target.size
+    gradient = np.zeros_like(kernel)
+    for dy in range(3):
+        for dx in range(3):
+            gradient[dy, dx] = np.einsum("bhwc,bhwo->co", padded[:, dy:dy + 5, dx:dx + 6], residual)
+    model.compile(optimizer=keras.optimizers.SGD(learning_rate=1.0), loss="mse")
+    model.fit(x, target, batch_size=2, epochs=1, shuffle=False, verbose=0)
+    np.testing.assert_allclose(keras.ops.convert_to_numpy(layer.kernel), kernel - gradient, atol=1e-5)

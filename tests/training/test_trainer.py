@@ -62,7 +62,9 @@ def test_the_recipe_chooses_adamw_its_decay_clipping_and_schedule():
     assert float(keras.ops.convert_to_numpy(optimizer.learning_rate)) == 0.0  # warm-up starts at 0
     adam = get_recipe("flyingthings3d")
     compile_for_recipe(model, adam, steps_per_epoch=5)
-    assert type(model.optimizer) is keras.optimizers.Adam and model.optimizer.global_clipnorm is None
+    optimizer = model.optimizer
+    assert isinstance(optimizer, keras.optimizers.Adam) and not isinstance(optimizer, keras.optimizers.AdamW)
+    assert optimizer.global_clipnorm is None
 
 
 def _training_state(model):
