@@ -32,3 +32,7 @@ MEAN_PIXELS = {
     "flyingthings3d": (0.424101, 0.40341005, 0.36796424),
     "spring": (0.21417567, 0.2714196, 0.29755503),
 }
+
+# The Keras dtype policies PWOC-3D runs under, by the name of `--precision`
+# (the dtype its convolutions compute in). Weights are float32 in all three.
+PRECISIONS = {"float32": "float32", "bfloat16": "mixed_bfloat16", "float16": "mixed_float16"}

@@ -85,12 +85,16 @@ class CostVolume(keras.layers.Layer):
     """Cost volume of PWOC-3D: 1D for stereo (2r + 1 channels), 2D for flow ((2r + 1)^2).
 
     Inputs: `[features, warped]`, both (batch, height, width, channels).
-    Output: (batch, height, width, 2r + 1) or (batch, height, width, (2r + 1)**2).
-    See `correlation` for the maths.
+    Output: (batch, height, width, 2r + 1) or (batch, height, width, (2r + 1)**2),
+    float32. See `correlation` for the maths.
+
+    Float32 under every network dtype policy (unless `dtype` is given): each
+    cost is a sum of C products that largely cancel, and bfloat16 keeps 8
+    significant bits of it.
     """
 
     def __init__(self, search_range=4, dimension=2, **kwargs):
-        super().__init__(**kwargs)
+        super().__init__(**{"dtype": "float32", **kwargs})
         self.search_range = int(search_range)
         self.dimension = int(dimension)
         self.offsets = displacements(self.search_range, self.dimension)

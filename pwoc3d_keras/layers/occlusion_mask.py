@@ -13,8 +13,15 @@ class OcclusionMask(keras.layers.Layer):
     is how PWOC-3D keeps occluded regions from producing false matches.
 
     Inputs: `[warped, mask]`, warped (batch, height, width, channels), mask
-    (batch, height, width, 1) in [0, 1], 1 = visible. Output: like warped.
+    (batch, height, width, 1) in [0, 1], 1 = visible. Output: like warped, float32.
+
+    Float32 under every network dtype policy (unless `dtype` is given): it
+    sits between the float32 warp and the float32 cost volume, and a half
+    type here would round the warped features on their way.
     """
+
+    def __init__(self, **kwargs):
+        super().__init__(**{"dtype": "float32", **kwargs})
 
     def call(self, inputs):
         warped, mask = inputs

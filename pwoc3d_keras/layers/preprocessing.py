@@ -97,11 +97,14 @@ class Preprocessing(keras.layers.Layer):
     weight so that loading the authors' checkpoints sets it.
 
     Inputs: a list of four (batch, height, width, 3) RGB images in [0, 1].
-    Outputs: a list of four (batch, h64, w64, 3) images.
+    Outputs: a list of four (batch, h64, w64, 3) float32 images.
+
+    Float32 under every network dtype policy (unless `dtype` is given): the
+    resize's source positions reach 1242 px, where bfloat16's spacing is 8 px.
     """
 
     def __init__(self, mean_pixel=(0.0, 0.0, 0.0), **kwargs):
-        super().__init__(**kwargs)
+        super().__init__(**{"dtype": "float32", **kwargs})
         self.initial_mean_pixel = tuple(float(m) for m in mean_pixel)
         if len(self.initial_mean_pixel) != 3:
             raise ValueError(f"mean_pixel must have 3 values (RGB), got {mean_pixel!r}")
@@ -145,11 +148,14 @@ class Postprocessing(keras.layers.Layer):
 
     Inputs: `[estimate, reference]`, estimate (batch, h, w, 4) in pixels / 20,
     reference any (batch, H, W, channels) tensor of the output size.
-    Output: (batch, H, W, 4) u, v, d0, d1 in pixels.
+    Output: (batch, H, W, 4) u, v, d0, d1 in pixels, float32.
+
+    Float32 under every network dtype policy (unless `dtype` is given): the
+    resize's positions span the input size, and the output is the model's.
     """
 
     def __init__(self, rescale=False, **kwargs):
-        super().__init__(**kwargs)
+        super().__init__(**{"dtype": "float32", **kwargs})
         self.rescale = bool(rescale)
 
     def call(self, inputs):

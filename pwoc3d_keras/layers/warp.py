@@ -74,11 +74,15 @@ class SceneFlowWarp(keras.layers.Layer):
         "cross"     (right t+1, cross): (x + u - d1,  y + v)
 
     Inputs: `[features, estimate]`, features (batch, height, width, channels),
-    estimate (batch, height, width, 4). Output: like features.
+    estimate (batch, height, width, 4). Output: like features, float32.
+
+    Float32 under every network dtype policy (unless `dtype` is given): the
+    sampling positions need sub-pixel steps, and bfloat16's spacing is 2 px
+    at x in [256, 512) (float16's 0.25 px).
     """
 
     def __init__(self, mode, level, **kwargs):
-        super().__init__(**kwargs)
+        super().__init__(**{"dtype": "float32", **kwargs})
         if mode not in WARP_MODES:
             raise ValueError(f"mode must be one of {WARP_MODES}, got {mode!r}")
         self.mode = mode

@@ -2,7 +2,7 @@
 
 import dataclasses
 
-from pwoc3d_keras.constants import MEAN_PIXELS, VARIANTS
+from pwoc3d_keras.constants import MEAN_PIXELS, PRECISIONS, VARIANTS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -19,12 +19,16 @@ class PWOC3DConfig:
             overwrites it with the checkpoint's value.
         rescale_output: see `layers.Postprocessing`; False reproduces the
             authors' output exactly.
+        dtype_policy: the Keras dtype policy of the convolutions, "float32",
+            "mixed_bfloat16" or "mixed_float16" (see docs/precision.md), or
+            None for Keras' global policy when the model is built.
     """
 
     variant: str = "full"
     search_range: int = 4
     mean_pixel: tuple = MEAN_PIXELS["kitti"]
     rescale_output: bool = False
+    dtype_policy: str | None = None
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
@@ -34,6 +38,9 @@ class PWOC3DConfig:
         object.__setattr__(self, "mean_pixel", tuple(float(m) for m in self.mean_pixel))
         if len(self.mean_pixel) != 3:
             raise ValueError(f"mean_pixel must have 3 values (RGB), got {self.mean_pixel!r}")
+        policies = tuple(PRECISIONS.values())
+        if self.dtype_policy is not None and self.dtype_policy not in policies:
+            raise ValueError(f"dtype_policy must be one of {policies} or None, got {self.dtype_policy!r}")
 
     @property
     def feature_pyramid(self):

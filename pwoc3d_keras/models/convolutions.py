@@ -68,9 +68,9 @@ class SingleFilterConv2D(keras.layers.Conv2D):
         return super().convolution_op(inputs, with_zero_filter)[..., :1]
 
 
-def conv(filters, name, kernel_size=3, strides=1, dilation_rate=1, activation=leaky_relu,
+def conv(filters, name, dtype_policy, kernel_size=3, strides=1, dilation_rate=1, activation=leaky_relu,
          kernel_initializer=None, bias_initializer="zeros"):
-    """A 'same'-padded convolution, orthogonal kernel and zero bias unless told otherwise."""
+    """A 'same'-padded convolution computing in `dtype_policy`, orthogonal kernel and zero bias unless told otherwise."""
     layer_class = SingleFilterConv2D if filters == 1 else keras.layers.Conv2D
     return layer_class(
         filters,
@@ -82,11 +82,12 @@ def conv(filters, name, kernel_size=3, strides=1, dilation_rate=1, activation=le
         kernel_initializer=kernel_initializer or _orthogonal(activation),
         bias_initializer=bias_initializer,
         name=name,
+        dtype=dtype_policy,
     )
 
 
-def upconv(filters, name, activation=leaky_relu, kernel_initializer=None):
-    """A 4x4, stride-2 transposed convolution: doubles height and width.
+def upconv(filters, name, dtype_policy, activation=leaky_relu, kernel_initializer=None):
+    """A 4x4, stride-2 transposed convolution: doubles height and width, computing in `dtype_policy`.
 
     `kernel_initializer` defaults to the orthogonal one of `conv`.
     """
@@ -98,4 +99,5 @@ def upconv(filters, name, activation=leaky_relu, kernel_initializer=None):
         activation=activation,
         kernel_initializer=kernel_initializer or _orthogonal(activation),
         name=name,
+        dtype=dtype_policy,
     )

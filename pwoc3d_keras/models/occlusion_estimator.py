@@ -3,6 +3,7 @@
 import keras
 
 from pwoc3d_keras.models.convolutions import conv, upconv
+from pwoc3d_keras.models.precision import compute_dtype, sub_network
 
 # A new mask starts as "everything visible", sigmoid(2) = 0.88 at every pixel:
 # with the authors' random kernel it would be a random 0.3..0.7 at each pixel,
@@ -12,7 +13,7 @@ from pwoc3d_keras.models.convolutions import conv, upconv
 VISIBLE_LOGIT = 2.0
 
 
-def occlusion_estimator(level, input_channels):
+def occlusion_estimator(level, input_channels, dtype_policy):
     """Estimate a soft visibility mask of one warped feature map.
 
     One estimator per level serves the three warped maps (right t, left t+1,
@@ -28,17 +29,19 @@ def occlusion_estimator(level, input_channels):
     16-channel features and of the mask, each (batch, 2h, 2w, 1).
 
     A new estimator's mask is sigmoid(`VISIBLE_LOGIT`) everywhere (zero kernel).
+    Input and outputs are in the compute dtype of `dtype_policy`.
     """
-    inputs = keras.Input(shape=(None, None, input_channels), name="features_and_warped")
+    inputs = keras.Input(shape=(None, None, input_channels), name="features_and_warped",
+                         dtype=compute_dtype(dtype_policy))
     x = inputs
     for index, filters in enumerate((128, 96, 64, 32), start=1):
-        x = conv(filters, f"conv{index}")(x)
-    features = conv(16, "conv_features")(x)
-    mask = conv(1, "conv_mask", activation="sigmoid", kernel_initializer="zeros",
+        x = conv(filters, f"conv{index}", dtype_policy)(x)
+    features = conv(16, "conv_features", dtype_policy)(x)
+    mask = conv(1, "conv_mask", dtype_policy, activation="sigmoid", kernel_initializer="zeros",
                 bias_initializer=keras.initializers.Constant(VISIBLE_LOGIT))(features)
     name = f"occlusion_estimator_{level}"
     if level == 2:
-        return keras.Model(inputs, mask, name=name)
-    up_feat = upconv(1, "upsample_features", activation="sigmoid")(features)
-    up_mask = upconv(1, "upsample_mask", activation="sigmoid")(mask)
-    return keras.Model(inputs, [mask, up_feat, up_mask], name=name)
+        return sub_network(inputs, mask, name, dtype_policy)
+    up_feat = upconv(1, "upsample_features", dtype_policy, activation="sigmoid")(features)
+    up_mask = upconv(1, "upsample_mask", dtype_policy, activation="sigmoid")(mask)
+    return sub_network(inputs, [mask, up_feat, up_mask], name, dtype_policy)

@@ -1,5 +1,6 @@
 """The PWOC-3D network as a functional Keras model."""
 
+import dataclasses
 from typing import NamedTuple
 
 import keras
@@ -17,6 +18,7 @@ from pwoc3d_keras.models.config import PWOC3DConfig
 from pwoc3d_keras.models.context_network import context_network
 from pwoc3d_keras.models.feature_pyramid import feature_pyramid_network
 from pwoc3d_keras.models.occlusion_estimator import occlusion_estimator
+from pwoc3d_keras.models.precision import FLOAT32, resolve_policy
 from pwoc3d_keras.models.scene_flow_estimator import scene_flow_estimator
 
 # The three images warped towards left t and their warp modes, in the order of
@@ -96,7 +98,10 @@ def _pyramid_level(config, level, features, above, occlusions_above, estimators)
     the `SceneFlowStep` of the level above and `occlusions_above` its three
     `OcclusionStep`s, one per warped map (both None at level 6).
     Returns `(SceneFlowStep, OcclusionSteps)`, the latter empty without occlusion.
+    The warps, masking and cost volumes are float32 (see their layers); the
+    concatenations feed convolutions and so compute in the network's policy.
     """
+    policy = config.dtype_policy
     reference = features["left_t0"]
     warped = []
     for key, mode in WARPED:
@@ -113,7 +118,7 @@ def _pyramid_level(config, level, features, above, occlusions_above, estimators)
             parts = [reference, warped[index]]
             if above is not None:
                 parts += list(occlusions_above[index].upsampled)
-            occlusion_input = keras.layers.Concatenate(name=f"occlusion_input_{key}_{level}")(parts)
+            occlusion_input = keras.layers.Concatenate(name=f"occlusion_input_{key}_{level}", dtype=policy)(parts)
             occlusion = _estimate_occlusion(estimators["occlusion"][level], level, occlusion_input)
             occlusions.append(occlusion)
             warped[index] = OcclusionMask(name=f"mask_{key}_{level}")([warped[index], occlusion.mask])
@@ -126,7 +131,7 @@ def _pyramid_level(config, level, features, above, occlusions_above, estimators)
     parts = costs + [reference]
     if above is not None:
         parts += list(above.upsampled)
-    estimator_input = keras.layers.Concatenate(name=f"estimator_input_{level}")(parts)
+    estimator_input = keras.layers.Concatenate(name=f"estimator_input_{level}", dtype=policy)(parts)
     return _estimate_scene_flow(estimators["scene_flow"][level], level, estimator_input), occlusions
 
 
@@ -138,21 +143,27 @@ def build_graph(config):
     (batch, H64 / 2**l, W64 / 2**l, 4) in pixels / 20 ("level_2" refined);
     with occlusion, "occlusion" (batch, H64 / 4, W64 / 4, 3), the level-2
     soft visibility masks of right t, left t+1, right t+1.
+
+    The convolutions compute in `config.dtype_policy` (a resolved policy
+    name); the outputs are float32 under every policy, cast by float32
+    layers at the end, so that losses and metrics sum in float32.
     """
+    policy = config.dtype_policy
     inputs = {key: keras.Input(shape=(None, None, 3), name=key) for key in IMAGE_KEYS}
     images = Preprocessing(config.mean_pixel, name="preprocessing")(
         [inputs[key] for key in IMAGE_KEYS]
     )
-    tower = feature_pyramid_network(config.feature_pyramid)
+    tower = feature_pyramid_network(policy, config.feature_pyramid)
     pyramids = {key: tower(image) for key, image in zip(IMAGE_KEYS, images)}
     feature_channels = {level: output.shape[-1] for level, output in zip(PYRAMID_LEVELS, tower.outputs)}
     estimators = {
         "scene_flow": {
-            level: scene_flow_estimator(level, _estimator_channels(level, feature_channels[level], config.search_range))
+            level: scene_flow_estimator(
+                level, _estimator_channels(level, feature_channels[level], config.search_range), policy)
             for level in PYRAMID_LEVELS
         },
         "occlusion": {
-            level: occlusion_estimator(level, _occlusion_channels(level, feature_channels[level]))
+            level: occlusion_estimator(level, _occlusion_channels(level, feature_channels[level]), policy)
             for level in PYRAMID_LEVELS
         } if config.occlusion else {},
     }
@@ -166,17 +177,20 @@ def build_graph(config):
         )
 
     finest = steps[2]
-    residual = context_network()(
-        keras.layers.Concatenate(name="context_input")([finest.features, finest.estimate])
+    residual = context_network(policy)(
+        keras.layers.Concatenate(name="context_input", dtype=policy)([finest.features, finest.estimate])
     )
-    refined = keras.layers.Add(name="refined_level_2")([finest.estimate, residual])
-    outputs = {key: steps[level].estimate for key, level in zip(MULTISCALE_KEYS, PYRAMID_LEVELS)}
+    refined = keras.layers.Add(name="refined_level_2", dtype=FLOAT32)([finest.estimate, residual])
+    outputs = {
+        key: keras.layers.Activation("linear", name=f"output_level_{level}", dtype=FLOAT32)(steps[level].estimate)
+        for key, level in zip(MULTISCALE_KEYS[:-1], PYRAMID_LEVELS[:-1])
+    }
     outputs[MULTISCALE_KEYS[-1]] = refined
     outputs[PRED_SCENE_FLOW] = Postprocessing(config.rescale_output, name="postprocessing")(
         [refined, inputs["left_t0"]]
     )
     if config.occlusion:
-        outputs[PRED_OCCLUSION] = keras.layers.Concatenate(name="occlusion_masks")(
+        outputs[PRED_OCCLUSION] = keras.layers.Concatenate(name="occlusion_masks", dtype=FLOAT32)(
             [occlusion.mask for occlusion in occlusions[2]]
         )
     return inputs, outputs
@@ -210,12 +224,17 @@ class PWOC3D(keras.Model):
     list in that order, each (batch, H, W, 3) RGB in [0, 1]; it returns the
     dict described in `build_graph`. The one feature tower is shared by the
     four images.
+
+    The dtype policy is `config.dtype_policy` or, when that is None, Keras'
+    global policy at construction; `pwoc3d_config` holds the resolved name,
+    so that `get_config` and `.keras` files keep it.
     """
 
     def __init__(self, config=None, **kwargs):
         config = config if config is not None else PWOC3DConfig()
         if isinstance(config, dict):
             config = PWOC3DConfig.from_dict(config)
+        config = dataclasses.replace(config, dtype_policy=resolve_policy(config.dtype_policy))
         inputs, outputs = build_graph(config)
         kwargs.setdefault("name", f"pwoc3d_{config.variant}")
         super().__init__(inputs=inputs, outputs=outputs, **kwargs)
@@ -223,6 +242,9 @@ class PWOC3D(keras.Model):
         # image at fault; Keras' own input check would come first, with messages
         # that vary between Keras versions.
         self.input_spec = None
+        # Functional models take the global policy; compile reads this one to
+        # wrap the optimizer in a LossScaleOptimizer under mixed_float16.
+        self.dtype_policy = config.dtype_policy
         self.pwoc3d_config = config
 
     def __call__(self, inputs, *args, **kwargs):

@@ -1,10 +1,13 @@
 """PWOC-3D as a layer, for users who build it into their own models."""
 
+import dataclasses
+
 import keras
 
-from pwoc3d_keras.contract import MULTISCALE_KEYS, PRED_OCCLUSION, PRED_SCENE_FLOW
+from pwoc3d_keras.contract import PRED_SCENE_FLOW
 from pwoc3d_keras.models.config import PWOC3DConfig
-from pwoc3d_keras.models.pwoc3d import PWOC3D
+from pwoc3d_keras.models.precision import resolve_policy
+from pwoc3d_keras.models.pwoc3d import PWOC3D, as_image_dict
 
 
 @keras.saving.register_keras_serializable(package="pwoc3d")
@@ -20,13 +23,26 @@ class PWOC3DLayer(keras.layers.Layer):
     to start from the authors' or our trained weights, load them into
     `layer.network` (a `PWOC3D` model), e.g.
     `layer.network.set_weights(load_pwoc3d(path).get_weights())`.
+
+    The dtype policy is `config.dtype_policy`, else the layer's `dtype`
+    argument, else Keras' global policy; the network computes in it and the
+    outputs are float32. The layer does not cast its inputs (autocast off):
+    the images go to the network's float32 preprocessing as given.
     """
 
     def __init__(self, config=None, return_all=False, **kwargs):
-        super().__init__(**kwargs)
         if isinstance(config, dict):
             config = PWOC3DConfig.from_dict(config)
-        self.pwoc3d_config = config if config is not None else PWOC3DConfig()
+        config = config if config is not None else PWOC3DConfig()
+        dtype = kwargs.pop("dtype", None)
+        dtype = None if dtype is None else keras.dtype_policies.get(dtype).name
+        if None not in (dtype, config.dtype_policy) and dtype != config.dtype_policy:
+            raise ValueError(f"PWOC3DLayer got dtype={dtype!r} and config.dtype_policy={config.dtype_policy!r}; "
+                             "give one of them")
+        policy = resolve_policy(config.dtype_policy or dtype)
+        kwargs["autocast"] = False
+        super().__init__(dtype=policy, **kwargs)
+        self.pwoc3d_config = dataclasses.replace(config, dtype_policy=policy)
         self.return_all = bool(return_all)
         self.network = PWOC3D(self.pwoc3d_config, name="pwoc3d")
         # `trainable=False` reached Layer.__init__ before the network existed.
@@ -36,17 +52,10 @@ class PWOC3DLayer(keras.layers.Layer):
         outputs = self.network(images, training=training)
         return outputs if self.return_all else outputs[PRED_SCENE_FLOW]
 
-    def compute_output_shape(self, input_shape):
-        shapes = list(input_shape.values()) if isinstance(input_shape, dict) else list(input_shape)
-        batch, height, width = tuple(shapes[0])[:3]
-        scene_flow = (batch, height, width, 4)
-        if not self.return_all:
-            return scene_flow
-        shapes = {PRED_SCENE_FLOW: scene_flow}
-        shapes.update({key: (batch, None, None, 4) for key in MULTISCALE_KEYS})
-        if self.pwoc3d_config.occlusion:
-            shapes[PRED_OCCLUSION] = (batch, None, None, 3)
-        return shapes
+    def compute_output_spec(self, images, training=None):
+        # The network's own specs: float32 outputs whatever the layer's policy.
+        outputs = self.network.compute_output_spec(as_image_dict(images))
+        return outputs if self.return_all else outputs[PRED_SCENE_FLOW]
 
     def get_config(self):
         return {

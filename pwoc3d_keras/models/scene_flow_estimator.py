@@ -3,9 +3,10 @@
 import keras
 
 from pwoc3d_keras.models.convolutions import BilinearUpsampling, conv, upconv
+from pwoc3d_keras.models.precision import compute_dtype, sub_network
 
 
-def scene_flow_estimator(level, input_channels):
+def scene_flow_estimator(level, input_channels, dtype_policy):
     """Estimate scene flow at one pyramid level from cost volumes and features.
 
     Input: (batch, h, w, input_channels), the concatenation
@@ -20,19 +21,23 @@ def scene_flow_estimator(level, input_channels):
     two learned 4x4 stride-2 transposed convolutions to (batch, 2h, 2w, 4)
     (the paper upsamples bilinearly; the authors' code and weights use these;
     the estimate's starts as a bilinear upsampling).
+
+    Input and outputs are in the compute dtype of `dtype_policy`.
     """
-    inputs = keras.Input(shape=(None, None, input_channels), name="cost_and_features")
+    inputs = keras.Input(shape=(None, None, input_channels), name="cost_and_features",
+                         dtype=compute_dtype(dtype_policy))
     x = inputs
     for index, filters in enumerate((128, 128, 96, 64), start=1):
-        x = conv(filters, f"conv{index}")(x)
-    features = conv(32, "conv_features")(x)
-    estimate = conv(4, "conv_estimate", activation=None)(features)
+        x = conv(filters, f"conv{index}", dtype_policy)(x)
+    features = conv(32, "conv_features", dtype_policy)(x)
+    estimate = conv(4, "conv_estimate", dtype_policy, activation=None)(features)
     name = f"scene_flow_estimator_{level}"
     if level == 2:
-        return keras.Model(inputs, [features, estimate], name=name)
+        return sub_network(inputs, [features, estimate], name, dtype_policy)
     # Bilinear at initialisation, so that from the first step every level
     # warps by the estimate of the level above rather than by a random mix of
     # its four channels (the estimates are in full-resolution units: no scale).
-    up_flow = upconv(4, "upsample_estimate", activation=None, kernel_initializer=BilinearUpsampling())(estimate)
-    up_feature = upconv(4, "upsample_features", activation=None)(features)
-    return keras.Model(inputs, [estimate, up_flow, up_feature], name=name)
+    up_flow = upconv(4, "upsample_estimate", dtype_policy, activation=None,
+                     kernel_initializer=BilinearUpsampling())(estimate)
+    up_feature = upconv(4, "upsample_features", dtype_policy, activation=None)(features)
+    return sub_network(inputs, [estimate, up_flow, up_feature], name, dtype_policy)

@@ -46,7 +46,7 @@ def test_fresh_cost_volumes_are_on_the_scale_of_the_features(variant):
 def test_bilinear_upsampling_kernel_is_bilinear_interpolation():
     """Inside the border (where 'same' zero padding differs from clamping) it is `resize_bilinear`."""
     x = np.random.default_rng(0).normal(size=(2, 6, 8, 4)).astype(np.float32)
-    layer = upconv(4, "upsample", activation=None, kernel_initializer=BilinearUpsampling())
+    layer = upconv(4, "upsample", "float32", activation=None, kernel_initializer=BilinearUpsampling())
     upsampled = keras.ops.convert_to_numpy(layer(x))
     expected = keras.ops.convert_to_numpy(resize_bilinear(x, (12, 16)))
     np.testing.assert_allclose(upsampled[:, 1:-1, 1:-1], expected[:, 1:-1, 1:-1], atol=1e-6)
