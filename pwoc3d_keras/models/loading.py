@@ -1,6 +1,7 @@
 """Build a PWOC-3D model from any weights file our users have."""
 
 import contextlib
+import dataclasses
 import os
 import zipfile
 
@@ -81,7 +82,20 @@ def _model_for_weights(path):
     )
 
 
-def load_pwoc3d(path, config=None):
+def with_dtype_policy(model, dtype_policy):
+    """`model` (a PWOC3D), or a copy with the same weights built under `dtype_policy`.
+
+    None keeps the model's policy. The weights are float32 under every
+    policy, so they copy across unchanged.
+    """
+    if dtype_policy is None or model.pwoc3d_config.dtype_policy == dtype_policy:
+        return model
+    copy = PWOC3D(dataclasses.replace(model.pwoc3d_config, dtype_policy=dtype_policy), name=model.name)
+    copy.set_weights(model.get_weights())
+    return copy
+
+
+def load_pwoc3d(path, config=None, dtype_policy=None):
     """Load PWOC-3D from `path`, whichever of our users' formats it is in.
 
     - a name of the authors' published weights (`"kitti"`, `"ft3d"`, see
@@ -94,13 +108,19 @@ def load_pwoc3d(path, config=None):
       (with or without occlusion) and the mean pixel come from the checkpoint.
 
     `config` (a PWOC3DConfig) overrides the variant read off the file, e.g.
-    to set `rescale_output`. Raises FileNotFoundError naming a missing path,
+    to set `rescale_output`. `dtype_policy` ("float32", "mixed_bfloat16",
+    "mixed_float16") builds the model under that policy whatever the file's;
+    None keeps a `.keras` file's and otherwise follows `config` or Keras'
+    global policy. Raises FileNotFoundError naming a missing path,
     CheckpointError for weights of another network, and DownloadError when
     published weights cannot be fetched.
     """
-    path = os.fspath(path)
+    return with_dtype_policy(_load(os.fspath(path), config), dtype_policy)
+
+
+def _load(path, config):
     if is_pretrained_name(path):
-        return load_pwoc3d(pretrained_weights(path), config or pretrained_config(path))
+        return _load(os.fspath(pretrained_weights(path)), config or pretrained_config(path))
     if path.endswith(".keras"):
         if not os.path.isfile(path):
             raise FileNotFoundError(f"model file not found: {path}")
