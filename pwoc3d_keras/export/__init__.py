@@ -16,9 +16,11 @@ from one `tf.function` (see `serving`), whatever backend the caller runs:
   TensorFlow start-up and a model load in the child.
 - `.keras` is backend-agnostic and written in-process (`model.save`).
 
-Every export is float32 (warping and the cost volume are unreliable in
-float16), written to a temporary file or folder beside the output and renamed
-into place only when complete.
+An export computes in the dtype policy asked for (float32 by default; the
+warps, cost volumes and the graph's inputs and outputs are float32 under every
+policy, see docs/precision.md; ONNX takes no bfloat16), and is written to a
+temporary file or folder beside the output and renamed into place only when
+complete.
 """
 
 from pwoc3d_keras.export.exporter import export_pwoc3d

@@ -5,23 +5,29 @@ import os
 import keras
 
 from pwoc3d_keras.errors import PWOC3DError
-from pwoc3d_keras.export.onnx import DEFAULT_OPSET
+from pwoc3d_keras.export.onnx import DEFAULT_OPSET, ONNX_POLICIES
 from pwoc3d_keras.export.paths import atomic_directory, check_output
+from pwoc3d_keras.export.serving import require_pwoc3d
 from pwoc3d_keras.export.tensorflow_process import export_in_tensorflow
 from pwoc3d_keras.export.writers import FORMATS, GRAPH_FORMATS, write_export
 from pwoc3d_keras.io.atomic import atomic_path, check_output_folder
 from pwoc3d_keras.models import load_pwoc3d
+from pwoc3d_keras.models.loading import with_dtype_policy
 
 
-def _check_request(output, format):
+def _check_request(output, format, dtype_policy):
     if format not in FORMATS:
         raise PWOC3DError(f"format must be one of {FORMATS}, got {format!r}")
     if format == "keras" and not output.endswith(".keras"):
         raise PWOC3DError(f"a Keras model file must end in .keras, got {output}")
+    if format == "onnx" and dtype_policy not in ONNX_POLICIES:
+        raise PWOC3DError(f"ONNX export computes in float32 or float16 (policies {', '.join(ONNX_POLICIES)}), not "
+                          f"{dtype_policy!r}: ONNX's Conv takes no bfloat16 tensors and onnxruntime rejects such "
+                          "a graph; export a SavedModel for bfloat16")
 
 
 def export_pwoc3d(source, output, format="saved_model", overwrite=False,
-                  opset=None, verbose=True):
+                  opset=None, verbose=True, dtype_policy="float32"):
     """Export PWOC-3D as a SavedModel folder, an ONNX file or a `.keras` file.
 
     Args:
@@ -33,6 +39,9 @@ def export_pwoc3d(source, output, format="saved_model", overwrite=False,
             the new export is complete.
         opset: ONNX opset version; None for `onnx.DEFAULT_OPSET`.
         verbose: show a progress bar.
+        dtype_policy: the policy the exported graph computes in, "float32",
+            "mixed_bfloat16" or "mixed_float16" (ONNX: not "mixed_bfloat16");
+            its inputs and outputs are float32 under every policy.
 
     The SavedModel and ONNX graphs are traced with the TensorFlow backend;
     under JAX or PyTorch that happens in a child TensorFlow process (see the
@@ -41,11 +50,13 @@ def export_pwoc3d(source, output, format="saved_model", overwrite=False,
     for a bad request; nothing is written in those cases.
     """
     output = os.fspath(output)
-    _check_request(output, format)
+    _check_request(output, format, dtype_policy)
     check_output(output, overwrite, folder=format == "saved_model")
     check_output_folder(os.path.dirname(os.path.abspath(output)), "the folder of the output")
     progress = keras.utils.Progbar(2, verbose=int(verbose), unit_name="step")
     model = source if isinstance(source, keras.Model) else load_pwoc3d(source)
+    require_pwoc3d(model)
+    model = with_dtype_policy(model, dtype_policy)
     progress.update(1)
     in_child = format in GRAPH_FORMATS and keras.backend.backend() != "tensorflow"
     write = export_in_tensorflow if in_child else write_export

@@ -2,14 +2,17 @@
 
 from pwoc3d_keras.contract import IMAGE_KEYS
 from pwoc3d_keras.export.serving import (
-    float32_model,
     input_specs,
+    require_pwoc3d,
     require_tensorflow,
     serving_outputs,
 )
 
 # Opset 17 is read by every onnxruntime since 1.11 and by TensorRT 8.5+.
 DEFAULT_OPSET = 17
+# ONNX's Conv takes float16 but no bfloat16 tensors: tf2onnx writes a bfloat16
+# graph that onnxruntime then rejects as invalid (measured, onnxruntime 1.32).
+ONNX_POLICIES = ("float32", "mixed_float16")
 
 
 def write_onnx(model, path, opset=DEFAULT_OPSET):
@@ -19,14 +22,14 @@ def write_onnx(model, path, opset=DEFAULT_OPSET):
     SavedModel (`tf2onnx.convert.from_function`; tf2onnx's `from_keras` does
     not understand Keras 3 models). Inputs are named after the images, with
     dynamic batch, height and width; outputs "scene_flow" (and "occlusion"),
-    see `pwoc3d_keras.export.serving`. Everything is float32. Needs the
-    TensorFlow backend.
+    see `pwoc3d_keras.export.serving`; the convolutions compute in the model's
+    policy, one of `ONNX_POLICIES`. Needs the TensorFlow backend.
     """
     import tensorflow as tf
     import tf2onnx
 
     require_tensorflow("ONNX export")
-    model = float32_model(model)
+    require_pwoc3d(model)
     specs = input_specs()
     # tf2onnx names the ONNX inputs after positional placeholders, so the
     # images are passed one by one in IMAGE_KEYS order rather than as a dict.

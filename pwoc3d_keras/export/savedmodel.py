@@ -6,8 +6,8 @@ import os
 import keras
 
 from pwoc3d_keras.export.serving import (
-    float32_model,
     input_specs,
+    require_pwoc3d,
     require_tensorflow,
     serving_outputs,
 )
@@ -22,14 +22,16 @@ def write_saved_model(model, path):
     returns "scene_flow" (and "occlusion" for the full variant), see
     `pwoc3d_keras.export.serving`. The folder is self-contained:
     `tf.saved_model.load(path).signatures["serving_default"](**images)` needs
-    neither Keras nor this package. Needs the TensorFlow backend; our layers
+    neither Keras nor this package. The graph computes in the model's dtype
+    policy (its convolutions in bfloat16 or float16 under a mixed one). Needs
+    the TensorFlow backend; our layers
     compute sizes with tensor ops, so one trace serves every image size.
     Raises OSError (ENOSPC) when the disk is full.
     """
     import tensorflow as tf
 
     require_tensorflow("SavedModel export")
-    model = float32_model(model)
+    require_pwoc3d(model)
     archive = keras.export.ExportArchive()
     archive.track(model)
 

@@ -10,6 +10,9 @@ inputs and outputs have the same names and meaning:
   for the full variant, "occlusion" (batch, h64 / 4, w64 / 4, 3), the soft
   visibility masks (1 = visible) of right t, left t+1 and right t+1. The
   multi-scale estimates are training outputs and are left out.
+
+Inputs and outputs are float32 under every dtype policy (the model's
+preprocessing and outputs are float32 layers).
 """
 
 import keras
@@ -36,25 +39,10 @@ def input_specs():
     return {key: tf.TensorSpec((None, None, None, 3), tf.float32, name=key) for key in IMAGE_KEYS}
 
 
-def float32_model(model):
-    """`model`, or a float32 copy of it when it computes in another precision.
-
-    Mixed-precision users train with float16 compute; warping and the cost
-    volume lose the sub-pixel positions and small correlations in float16, so
-    the served graph is always float32 (the weights are float32 either way).
-    """
+def require_pwoc3d(model):
+    """Raise unless `model` is a PWOC3D: the served outputs are PWOC-3D's."""
     if not isinstance(model, PWOC3D):
         raise PWOC3DError(f"can only export a PWOC3D model, got {type(model).__name__}")
-    if model.dtype_policy.compute_dtype == "float32":
-        return model
-    policy = keras.config.dtype_policy()
-    keras.config.set_dtype_policy("float32")
-    try:
-        copy = PWOC3D(model.pwoc3d_config, name=model.name)
-    finally:
-        keras.config.set_dtype_policy(policy)
-    copy.set_weights(model.get_weights())
-    return copy
 
 
 def serving_outputs(model, images):
