@@ -41,15 +41,15 @@ STAGE_ONE_FOLDER = "stage_fpn"
 _RECIPE_OWNED_LAYERS = ("preprocessing",)
 
 
-def build_model(variant, mean_pixel, weights=None):
+def build_model(variant, mean_pixel, weights=None, dtype_policy=None):
     """A PWOC-3D `variant` with `mean_pixel`, starting from `weights` if given.
 
     `weights` is anything `load_pwoc3d` reads; its variant may differ from
     `variant` (e.g. "fpn" weights into a "full" model): every layer the two
     share is copied, the rest keeps its initialisation. The mean pixel stays
-    `mean_pixel`.
+    `mean_pixel`. `dtype_policy` as `PWOC3DConfig.dtype_policy`.
     """
-    model = PWOC3D(PWOC3DConfig(variant=variant, mean_pixel=mean_pixel))
+    model = PWOC3D(PWOC3DConfig(variant=variant, mean_pixel=mean_pixel, dtype_policy=dtype_policy))
     if weights is not None:
         copy_shared_weights(load_pwoc3d(weights), model, skip=_RECIPE_OWNED_LAYERS)
     return model
@@ -59,7 +59,9 @@ def compile_for_recipe(model, recipe, steps_per_epoch, initial_step=0, jit_compi
     """Compile `model` with the recipe's optimizer (Adam or AdamW, its schedule and clipping), loss and metrics.
 
     `initial_step` starts the learning-rate schedule there (the second stage of
-    a staged run). `jit_compile` as `keras.Model.compile`.
+    a staged run). `jit_compile` as `keras.Model.compile`. Under mixed_float16
+    Keras' compile wraps Adam in a LossScaleOptimizer (float16 gradients
+    underflow without it); bfloat16 has float32's range and needs none.
     """
     rate = recipe.learning_rate_schedule(steps_per_epoch)
     if recipe.optimizer == "adamw":
@@ -79,8 +81,9 @@ def compile_for_recipe(model, recipe, steps_per_epoch, initial_step=0, jit_compi
         run_eagerly=run_eagerly,
     )
     if initial_step:
-        optimizer.build(model.trainable_variables)
-        optimizer.iterations.assign(initial_step)
+        # `model.optimizer`: under mixed_float16 the LossScaleOptimizer around `optimizer`.
+        model.optimizer.build(model.trainable_variables)
+        model.optimizer.iterations.assign(initial_step)
 
 
 def build_datasets(recipe, train_source, val_source, output_keys, seed=0):
@@ -194,6 +197,7 @@ def train(
     callbacks=(),
     jit_compile="auto",
     run_eagerly=False,
+    dtype_policy=None,
 ):
     """Train PWOC-3D with a recipe; resume if `output_dir` holds a backup.
 
@@ -220,6 +224,8 @@ def train(
         callbacks: further Keras callbacks, run after the driver's own.
         jit_compile, run_eagerly: as `keras.Model.compile` (eager steps skip
             the minutes a CPU spends compiling the full model, for tiny runs).
+        dtype_policy: "float32", "mixed_bfloat16" or "mixed_float16" (loss
+            scaling added), or None for Keras' global policy.
 
     Returns:
         (model, history): the trained model (the "fpn" one if a staged run's
@@ -251,7 +257,7 @@ def train(
     )
 
     first_epoch = 0
-    model = build_model("fpn" if staged else variant, recipe.mean_pixel, weights)
+    model = build_model("fpn" if staged else variant, recipe.mean_pixel, weights, dtype_policy)
     if staged:
         first_epoch = recipe.stage_one_epochs or recipe.epochs // 2
         # The first stage's own deadline keeps time for the second, so a slow
@@ -263,7 +269,7 @@ def train(
                              stage_budget=stage_budget)
         if run.budget is not None and run.budget.stopped:
             return model, history
-        full = build_model("full", recipe.mean_pixel)
+        full = build_model("full", recipe.mean_pixel, dtype_policy=dtype_policy)
         copy_shared_weights(model, full)
         model = full
     history = _fit_stage(model, run, output_dir, recipe.epochs, initial_epoch=first_epoch)
