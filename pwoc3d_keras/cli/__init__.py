@@ -16,6 +16,16 @@ SUBCOMMANDS = ("convert", "train", "evaluate", "predict", "visualize", "export",
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
 
+def add_precision_argument(parser):
+    """`--precision`, the dtype the convolutions compute in; `run` reads `PRECISIONS[args.precision]`."""
+    from pwoc3d_keras.constants import PRECISIONS
+
+    parser.add_argument("--precision", choices=tuple(PRECISIONS), default="float32",
+                        help="dtype the convolutions compute in (default %(default)s); bfloat16 and float16 are "
+                             "Keras' mixed_bfloat16 and mixed_float16 policies: float32 weights, warps, cost "
+                             "volumes and outputs (see docs/precision.md)")
+
+
 def build_parser():
     parser = argparse.ArgumentParser(
         prog="pwoc3d",

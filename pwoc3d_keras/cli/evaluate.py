@@ -1,6 +1,7 @@
 """`pwoc3d evaluate`: EPE and KITTI outlier rates of weights on a dataset split."""
 
-from pwoc3d_keras.cli import EXIT_OK
+from pwoc3d_keras.cli import EXIT_OK, add_precision_argument
+from pwoc3d_keras.constants import PRECISIONS
 
 
 def add_parser(subparsers):
@@ -25,6 +26,7 @@ def add_parser(subparsers):
     parser.add_argument("--ground-truth", default="occ", choices=("occ", "noc"),
                         help="KITTI only: all pixels (occ) or non-occluded ones (noc) (default %(default)s)")
     parser.add_argument("--limit", type=int, help="score the first N frames only")
+    add_precision_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -39,9 +41,9 @@ def run(args):
     if args.limit is not None and args.limit < 1:
         raise PWOC3DError(f"--limit must be >= 1, got {args.limit}")
     source = dataset_split(args.dataset, args.split, args.data_root, args.ground_truth)
-    model = load_pwoc3d(args.weights)
+    model = load_pwoc3d(args.weights, dtype_policy=PRECISIONS[args.precision])
     frames = len(source) if args.limit is None else min(args.limit, len(source))
-    print(f"scoring {args.weights} on {args.dataset} {args.split} ({frames} frames)")
+    print(f"scoring {args.weights} on {args.dataset} {args.split} ({frames} frames) in {args.precision}")
     results = score(model, source, limit=args.limit)
     print(format_table(results))
     occlusion = format_occlusion_table(results)

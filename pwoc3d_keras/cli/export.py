@@ -1,6 +1,7 @@
 """`pwoc3d export`: PWOC-3D weights to a SavedModel, an ONNX file or a .keras file."""
 
-from pwoc3d_keras.cli import EXIT_OK
+from pwoc3d_keras.cli import EXIT_OK, add_precision_argument
+from pwoc3d_keras.constants import PRECISIONS
 
 # pwoc3d_keras.export.FORMATS, spelled out so that `pwoc3d --help` does not load TensorFlow.
 FORMATS = ("saved_model", "onnx", "keras")
@@ -17,9 +18,10 @@ def add_parser(subparsers):
             "RGB in [0, 1], any batch and size; outputs 'scene_flow' in pixels and, for the "
             "full model, 'occlusion'). 'onnx' writes the same graph as an ONNX file for "
             "onnxruntime. 'keras' writes a whole Keras model (.keras). Graph exports always "
-            "run on the TensorFlow backend (in a child process under JAX or PyTorch) and are "
-            "float32. The output is written to a temporary path and renamed when complete. "
-            "See docs/serving.md."
+            "run on the TensorFlow backend (in a child process under JAX or PyTorch). "
+            "--precision sets what the convolutions compute in; inputs and outputs are float32 "
+            "either way, and ONNX takes float32 or float16, not bfloat16. The output is written "
+            "to a temporary path and renamed when complete. See docs/serving.md and docs/precision.md."
         ),
     )
     parser.add_argument(
@@ -42,6 +44,7 @@ def add_parser(subparsers):
         help="ONNX opset version (default: 17, which onnxruntime >= 1.11 reads; "
              "ignored by the other formats)",
     )
+    add_precision_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -49,7 +52,8 @@ def run(args):
     from pwoc3d_keras.export import export_pwoc3d
 
     output = export_pwoc3d(
-        args.weights, args.output, format=args.format, overwrite=args.overwrite, opset=args.opset
+        args.weights, args.output, format=args.format, overwrite=args.overwrite, opset=args.opset,
+        dtype_policy=PRECISIONS[args.precision],
     )
-    print(f"wrote {output} ({args.format})")
+    print(f"wrote {output} ({args.format}, {args.precision})")
     return EXIT_OK

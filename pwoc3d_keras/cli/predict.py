@@ -4,7 +4,8 @@ import argparse
 import os
 import sys
 
-from pwoc3d_keras.cli import EXIT_FAILURE, EXIT_OK
+from pwoc3d_keras.cli import EXIT_FAILURE, EXIT_OK, add_precision_argument
+from pwoc3d_keras.constants import PRECISIONS
 from pwoc3d_keras.contract import PRED_OCCLUSION
 
 _EPILOG = """\
@@ -65,6 +66,7 @@ def add_parser(subparsers):
     ply.add_argument("--principal-point", type=float, nargs=2, metavar=("CX", "CY"), help="principal point in pixels")
     ply.add_argument("--kitti-calib", metavar="FILE", help="KITTI calib_cam_to_cam.txt to read the camera from")
     parser.add_argument("--overwrite", action="store_true", help="replace result files that exist")
+    add_precision_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -93,7 +95,7 @@ def run(args):
     options = OutputOptions(args.output, args.kitti_submission, args.visualize, _calibration(args))
     samples = discover_samples(args.inputs)
     sizes = check_samples(samples)
-    model = load_pwoc3d(args.weights)
+    model = load_pwoc3d(args.weights, dtype_policy=PRECISIONS[args.precision])
     occlusion = _has_occlusion(model)
     existing = existing_files(options, [sample.name for sample in samples], occlusion)
     if existing and not args.overwrite:

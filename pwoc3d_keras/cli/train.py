@@ -3,7 +3,8 @@
 import argparse
 import os
 
-from pwoc3d_keras.cli import EXIT_OK
+from pwoc3d_keras.cli import EXIT_OK, add_precision_argument
+from pwoc3d_keras.constants import PRECISIONS
 
 DEFAULT_RECIPE = "synthetic"
 PICTURE_FOLDER = "pictures"
@@ -48,6 +49,7 @@ def add_parser(subparsers):
                         help="stop after this many minutes (default: the recipe's; 0 for none); the synthetic "
                              "recipe stretches its schedule to the budget unless --epochs is given")
     parser.add_argument("--seed", type=int, default=0, help="seed of data order, augmentation, scenes (default 0)")
+    add_precision_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -88,7 +90,7 @@ def run(args):
         recipe=recipe.name, output_dir=output, data_root=args.data_root, variant=args.variant,
         weights=args.weights, epochs=args.epochs, steps_per_epoch=args.steps_per_epoch,
         batch_size=args.batch_size, loss=args.loss, staged=args.staged,
-        time_budget=_budget_seconds(args, recipe), seed=args.seed,
+        time_budget=_budget_seconds(args, recipe), seed=args.seed, dtype_policy=PRECISIONS[args.precision],
     )
     _, val_source = recipe_sources(recipe, args.data_root, args.seed)
     print(f"\nscoring the trained model on the {recipe.name} validation split ({len(val_source)} frames)")

@@ -39,8 +39,8 @@ def loaded_model(checkpoint):
 def shared_model(monkeypatch, loaded_model, checkpoint):
     import pwoc3d_keras.models
 
-    def load(path, config=None):
-        assert path == checkpoint and config is None
+    def load(path, config=None, dtype_policy=None):
+        assert path == checkpoint and config is None and dtype_policy == "float32"
         return loaded_model
 
     monkeypatch.setattr(pwoc3d_keras.models, "load_pwoc3d", load)
