@@ -53,8 +53,10 @@ def bilinear_warp(image, dx, dy):
     def corner(yi, xi):
         return ops.take(flat, base + yi * width + xi, axis=0)
 
-    top = corner(y0, x0) + wx * (corner(y0, x1) - corner(y0, x0))
-    bottom = corner(y1, x0) + wx * (corner(y1, x1) - corner(y1, x0))
+    # Each corner gathered once: eager PyTorch does not merge repeated gathers.
+    top_left, bottom_left = corner(y0, x0), corner(y1, x0)
+    top = top_left + wx * (corner(y0, x1) - top_left)
+    bottom = bottom_left + wx * (corner(y1, x1) - bottom_left)
     return top + wy * (bottom - top)
 
 
