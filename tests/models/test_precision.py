@@ -1,0 +1,168 @@
+"""Dtype policies: where each one reaches, what stays float32, and what a half type costs in pixels."""
+
+import keras
+import numpy as np
+import pytest
+
+from pwoc3d_keras.constants import IMAGE_KEYS, OCCLUSION_KEY, SCENE_FLOW_KEY
+from pwoc3d_keras.layers import CostVolume, OcclusionMask, Postprocessing, Preprocessing, SceneFlowWarp
+from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, PWOC3DLayer, load_pwoc3d
+from pwoc3d_keras.training.pipeline import make_dataset
+from pwoc3d_keras.training.presets import get_preset
+from pwoc3d_keras.training.sources import dataset_split
+from pwoc3d_keras.training.trainer import compile_for_preset
+from recipe import SCENES
+
+pytestmark = pytest.mark.multibackend
+
+MIXED = {"mixed_bfloat16": "bfloat16", "mixed_float16": "float16"}
+ISLANDS = (SceneFlowWarp, CostVolume, OcclusionMask, Preprocessing, Postprocessing)
+# Max |scene flow - float32's| in pixels on the recipe scenes (outputs up to 15 px).
+# Measured on TensorFlow, JAX and PyTorch (2-core AMD EPYC): bfloat16 0.083 ... 0.157 px,
+# float16 0.012 ... 0.018 px; the bounds leave 2x margin.
+BOUND_PX = {"mixed_bfloat16": 0.3, "mixed_float16": 0.04}
+
+
+@pytest.fixture
+def global_policy():
+    """Set Keras' global dtype policy for one test, restored after it."""
+    before = keras.config.dtype_policy()
+    yield keras.config.set_dtype_policy
+    keras.config.set_dtype_policy(before)
+
+
+def all_layers(model):
+    """Every layer of `model`, inside its sub-networks too."""
+    for layer in model.layers:
+        yield layer
+        if isinstance(layer, keras.Model):
+            yield from all_layers(layer)
+
+
+def convolutions(model):
+    return [layer for layer in all_layers(model) if isinstance(layer, (keras.layers.Conv2D, keras.layers.Conv2DTranspose))]
+
+
+def random_images(height=64, width=128, seed=0):
+    rng = np.random.default_rng(seed)
+    return {key: rng.random((1, height, width, 3), dtype=np.float32) for key in IMAGE_KEYS}
+
+
+@pytest.mark.parametrize("policy", sorted(MIXED))
+def test_the_policy_reaches_every_convolution(policy):
+    model = PWOC3D(PWOC3DConfig(variant="full", dtype_policy=policy))
+    layers = convolutions(model)
+    # 21 in the pyramid, 38 in the scene flow and 38 in the occlusion estimators, 7 in the context network.
+    assert len(layers) == 104
+    assert {(layer.dtype_policy.name, layer.compute_dtype) for layer in layers} == {(policy, MIXED[policy])}
+    assert {layer.dtype_policy.name for layer in model.layers if isinstance(layer, keras.Model)} == {policy}
+    assert model.dtype_policy.name == policy
+    assert {keras.backend.standardize_dtype(w.dtype) for w in model.weights} == {"float32"}
+
+
+@pytest.mark.parametrize("policy", sorted(MIXED))
+def test_warps_cost_volumes_resizes_and_outputs_stay_float32(policy):
+    model = PWOC3D(PWOC3DConfig(variant="full", dtype_policy=policy))
+    islands = [layer for layer in all_layers(model) if isinstance(layer, ISLANDS)]
+    # 12 warps, 15 cost volumes, 15 masks, pre- and postprocessing.
+    assert len(islands) == 12 + 15 + 15 + 2
+    assert {layer.compute_dtype for layer in islands} == {"float32"}
+    # What they compute at run time, not only what they declare.
+    names = ["warp_left_t1_2", "mask_right_t1_2", "cost_volume_right_t0_2", "postprocessing"]
+    probe = keras.Model(model.input, [model.get_layer(name).output for name in names])
+    computed = probe(random_images())
+    assert [keras.backend.standardize_dtype(x.dtype) for x in computed] == ["float32"] * len(names)
+    estimator_input = keras.Model(model.input, model.get_layer("estimator_input_2").output)(random_images())
+    assert keras.backend.standardize_dtype(estimator_input.dtype) == MIXED[policy]
+    outputs = model(random_images())
+    assert {key: keras.backend.standardize_dtype(x.dtype) for key, x in outputs.items()} == {
+        key: "float32" for key in outputs}
+
+
+def test_the_global_policy_applies_when_the_config_names_none(global_policy):
+    global_policy("mixed_bfloat16")
+    model = PWOC3D(PWOC3DConfig(variant="basic"))
+    assert model.pwoc3d_config.dtype_policy == "mixed_bfloat16"
+    assert {layer.compute_dtype for layer in convolutions(model)} == {"bfloat16"}
+    assert {layer.compute_dtype for layer in all_layers(model) if isinstance(layer, ISLANDS)} == {"float32"}
+    assert PWOC3D(PWOC3DConfig(variant="basic", dtype_policy="float32")).get_layer("context_network").get_layer(
+        "conv1").compute_dtype == "float32"
+
+
+def test_policies_pwoc3d_does_not_run_under_are_refused(global_policy):
+    with pytest.raises(ValueError, match="dtype_policy must be one of .* got 'bfloat16'"):
+        PWOC3DConfig(dtype_policy="bfloat16")
+    global_policy("float16")
+    with pytest.raises(ValueError, match="global Keras dtype policy is 'float16'"):
+        PWOC3D(PWOC3DConfig(variant="basic"))
+
+
+def test_keras_files_keep_the_policy(tmp_path, global_policy):
+    model = PWOC3D(PWOC3DConfig(variant="basic", dtype_policy="mixed_bfloat16"))
+    model.save(tmp_path / "model.keras")
+    images = {key: keras.Input((None, None, 3), name=key) for key in IMAGE_KEYS}
+    user = keras.Model(images, PWOC3DLayer(PWOC3DConfig(variant="basic"), dtype="mixed_float16")(images))
+    user.save(tmp_path / "user.keras")
+    global_policy("float32")
+    loaded = keras.saving.load_model(tmp_path / "model.keras")
+    assert loaded.pwoc3d_config.dtype_policy == "mixed_bfloat16"
+    assert {layer.compute_dtype for layer in convolutions(loaded)} == {"bfloat16"}
+    layer = keras.saving.load_model(tmp_path / "user.keras").layers[-1]
+    assert isinstance(layer, PWOC3DLayer)
+    assert layer.pwoc3d_config.dtype_policy == "mixed_float16"
+    assert {conv.compute_dtype for conv in convolutions(layer.network)} == {"float16"}
+
+
+def test_the_layer_refuses_two_different_policies():
+    with pytest.raises(ValueError, match="dtype='mixed_float16' and config.dtype_policy='mixed_bfloat16'"):
+        PWOC3DLayer(PWOC3DConfig(variant="basic", dtype_policy="mixed_bfloat16"), dtype="mixed_float16")
+
+
+def test_one_weights_file_loads_into_every_policy(tmp_path):
+    saved = PWOC3D(PWOC3DConfig(variant="basic", dtype_policy="mixed_float16"))
+    saved.save_weights(tmp_path / "basic.weights.h5")
+    expected = [keras.ops.convert_to_numpy(w) for w in saved.weights]
+    for policy in ("float32", *MIXED):
+        loaded = load_pwoc3d(tmp_path / "basic.weights.h5", dtype_policy=policy)
+        assert loaded.pwoc3d_config.dtype_policy == policy
+        for weight, value in zip(loaded.weights, expected):
+            np.testing.assert_array_equal(keras.ops.convert_to_numpy(weight), value)
+
+
+@pytest.fixture(scope="module")
+def float32_predictions(recipe_checkpoint, recipe_scenes):
+    model = load_pwoc3d(recipe_checkpoint("occ"), dtype_policy="float32")
+    return {scene: model.predict(recipe_scenes[scene], verbose=0) for scene in SCENES}
+
+
+@pytest.mark.parametrize("policy", sorted(MIXED))
+def test_half_precision_stays_within_its_bound_of_float32(policy, recipe_checkpoint, recipe_scenes,
+                                                          float32_predictions):
+    model = load_pwoc3d(recipe_checkpoint("occ"), dtype_policy=policy)
+    # One scene in float16: TensorFlow's CPU float16 convolutions are slow.
+    for scene in SCENES if policy == "mixed_bfloat16" else SCENES[:1]:
+        outputs = model.predict(recipe_scenes[scene], verbose=0)
+        difference = np.abs(outputs[SCENE_FLOW_KEY] - float32_predictions[scene][SCENE_FLOW_KEY]).max()
+        # Above float32's run-to-run noise (1e-5 of the outputs' 13 px): the half type is in use.
+        assert 1e-3 < difference <= BOUND_PX[policy], (scene, difference)
+        masks = np.abs(outputs[OCCLUSION_KEY] - float32_predictions[scene][OCCLUSION_KEY]).max()
+        assert masks <= 0.05, (scene, masks)
+
+
+@pytest.mark.parametrize("policy", sorted(MIXED))
+def test_fit_lowers_the_loss(policy):
+    """Ten steps on one fixed 64x64 batch at a high rate overfit it; float16 gets loss scaling."""
+    preset = get_preset("synthetic", learning_rates=(1e-3,), boundary_epochs=())
+    model = PWOC3D(PWOC3DConfig(variant="basic", dtype_policy=policy))
+    source = dataset_split("synthetic", "train", synthetic_shape=(1, 64, 64))
+    inputs, targets = next(iter(make_dataset(source, output_keys=list(model.output))))
+    # No XLA: its compilation of the backward pass is most of this test's time on a CPU.
+    compile_for_preset(model, preset, steps_per_epoch=1, jit_compile=False)
+    scaled = isinstance(model.optimizer, keras.optimizers.LossScaleOptimizer)
+    assert scaled == (policy == "mixed_float16")
+    inputs = {k: v.numpy() for k, v in inputs.items()}
+    targets = {k: v.numpy() for k, v in targets.items()}
+    losses = model.fit(inputs, targets, epochs=10, verbose=0).history["loss"]
+    assert np.all(np.isfinite(losses))
+    assert losses[-1] < 0.8 * losses[0], losses
+    assert {keras.backend.standardize_dtype(w.dtype) for w in model.weights} == {"float32"}
