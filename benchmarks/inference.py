@@ -1,11 +1,21 @@
-"""Inference speed of PWOC-3D on a 375x1242 (KITTI-size) frame, per Keras backend.
+"""Inference speed of PWOC-3D on a 375x1242 (KITTI-size) frame, per Keras backend and precision.
 
 For each backend (in its own process, since Keras fixes its backend at import)
-this prints the median seconds per frame (batch 1, float32, after warm-up,
-compiled as the backend does best: `jit_compile` for TensorFlow when it is
-faster, `jax.jit`, PyTorch eager), the achieved GFLOP/s, the peak resident
-memory, and in the same process the GFLOP/s of a 4096x4096 float32 matmul,
-which bounds what the convolutions can reach on this machine.
+this prints, per precision (float32, bfloat16, float16: Keras' float32,
+mixed_bfloat16 and mixed_float16 policies), the median seconds per frame
+(batch 1, after warm-up, compiled as the backend does best: `jit_compile` for
+TensorFlow when it is faster, `jax.jit`, PyTorch eager), the achieved GFLOP/s,
+and in the same process the GFLOP/s of a 4096x4096 matmul in that precision,
+which bounds what the convolutions can reach. The precisions' repetitions are
+interleaved (float32, bfloat16, float32, ...) so that other load on the machine
+hits them alike; compare precisions within one backend's rows only.
+
+Then, per backend and precision, the share of an eager forward pass spent in
+each kind of layer: the convolutions, and the parts that are float32 under
+every policy (warps, cost volumes, occlusion masking, the pre/postprocessing
+resizes) and the concatenations. Each layer's `__call__` is timed, so a
+layer's time includes the casts Keras inserts at its inputs. Eager timings
+are slower than compiled ones; the shares say where the time goes.
 
 The model's GFLOP count is read off the TensorFlow graph of one frame: two
 FLOPs per multiply-add of every convolution and transposed convolution
@@ -14,20 +24,26 @@ its kernel), which is what dominates the network.
 
 The frame is a quadruple rendered by the built-in synthetic scenes; the
 weights are a random initialisation unless --weights names a file (the
-network's cost does not depend on the weights' values).
+network's cost does not depend on the weights' values). The first line names
+the machine (CPU model, cores, AMX / AVX512_BF16).
 
 Usage: python benchmarks/inference.py [--runs 10] [--backends tensorflow jax torch]
-       [--weights CHECKPOINT] [--variant full]
+       [--precisions float32 bfloat16] [--profile-runs 1] [--weights CHECKPOINT] [--variant full]
 """
 
 import argparse
+import collections
 import json
 import os
 import subprocess
 import sys
 import time
 
+from machine import describe
+
 HEIGHT, WIDTH = 375, 1242
+# Layer classes timed in the profile, by the row they are reported in.
+PROFILE_ROWS = ("convolutions", "warps", "cost volumes", "occlusion masking", "resizes", "concatenations")
 
 
 def _images():
@@ -39,21 +55,22 @@ def _images():
     return {key: sample[key][None] for key in IMAGE_KEYS}
 
 
-def _model(weights, variant):
+def _model(weights, variant, precision="float32"):
+    from pwoc3d_keras.constants import PRECISIONS
     from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, load_pwoc3d
 
     if weights:
-        return load_pwoc3d(weights)
-    return PWOC3D(PWOC3DConfig(variant=variant))
+        return load_pwoc3d(weights, dtype_policy=PRECISIONS[precision])
+    return PWOC3D(PWOC3DConfig(variant=variant, dtype_policy=PRECISIONS[precision]))
 
 
-def _matmul_gflops(runs=5):
-    """GFLOP/s of a 4096x4096 float32 matmul in the current backend."""
+def _matmul_gflops(dtype, runs=3):
+    """GFLOP/s of a 4096x4096 matmul in `dtype` in the current backend."""
     import keras
     import numpy as np
 
     n = 4096
-    a = keras.ops.convert_to_tensor(np.random.default_rng(0).random((n, n), dtype=np.float32))
+    a = keras.ops.cast(np.random.default_rng(0).random((n, n), dtype=np.float32), dtype)
     matmul = keras.ops.matmul
     if keras.backend.backend() == "jax":
         import jax
@@ -70,8 +87,6 @@ def _matmul_gflops(runs=5):
 
 def _forward(model, backend):
     """The fastest compiled forward function of `model` in `backend`."""
-    import keras
-
     from pwoc3d_keras.contract import PRED_SCENE_FLOW
 
     if backend == "jax":
@@ -102,34 +117,83 @@ def _forward(model, backend):
     return run
 
 
+def _profile_classes():
+    import keras
+
+    from pwoc3d_keras.layers import CostVolume, OcclusionMask, Postprocessing, Preprocessing, SceneFlowWarp
+
+    return {
+        keras.layers.Conv2D: "convolutions", keras.layers.Conv2DTranspose: "convolutions",
+        SceneFlowWarp: "warps", CostVolume: "cost volumes", OcclusionMask: "occlusion masking",
+        Preprocessing: "resizes", Postprocessing: "resizes", keras.layers.Concatenate: "concatenations",
+    }
+
+
+def _profile(model, images, runs):
+    """Seconds per eager forward pass and {row: share of it} for `PROFILE_ROWS`."""
+    import keras
+
+    def finish(outputs):
+        for x in keras.tree.flatten(outputs):
+            if hasattr(x, "block_until_ready"):
+                x.block_until_ready()
+        return outputs
+
+    spent = collections.Counter()
+    originals = {}
+    for cls, row in _profile_classes().items():
+        originals[cls] = cls.__call__
+
+        def timed(self, *args, _call=originals[cls], _row=row, **kwargs):
+            start = time.perf_counter()
+            outputs = finish(_call(self, *args, **kwargs))
+            spent[_row] += time.perf_counter() - start
+            return outputs
+
+        cls.__call__ = timed
+    try:
+        finish(model(images, training=False))
+        spent.clear()
+        start = time.perf_counter()
+        for _ in range(runs):
+            finish(model(images, training=False))
+        total = (time.perf_counter() - start) / runs
+    finally:
+        for cls, call in originals.items():
+            cls.__call__ = call
+    return total, {row: spent[row] / runs / total for row in PROFILE_ROWS}
+
+
 def _measure(args):
     """Runs inside the backend's own process; prints one JSON line."""
-    import resource
-
     import keras
     import numpy as np
 
     backend = keras.backend.backend()
-    model = _model(args.weights, args.variant)
     images = {k: keras.ops.convert_to_tensor(v) for k, v in _images().items()}
-    forward = _forward(model, backend)
-    start = time.perf_counter()
-    keras.ops.convert_to_numpy(forward(images))
-    first = time.perf_counter() - start
-    times = []
-    for _ in range(args.runs):
+    models = {p: _model(args.weights, args.variant, p) for p in args.precisions}
+    forwards = {p: _forward(models[p], backend) for p in args.precisions}
+    first, times = {}, {p: [] for p in args.precisions}
+    for precision, forward in forwards.items():
         start = time.perf_counter()
         keras.ops.convert_to_numpy(forward(images))
-        times.append(time.perf_counter() - start)
-    peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(json.dumps({
-        "backend": backend,
-        "first_s": first,
-        "median_s": float(np.median(times)),
-        "min_s": float(np.min(times)),
-        "peak_mib": peak_mib,
-        "matmul_gflops": _matmul_gflops(),
-    }))
+        first[precision] = time.perf_counter() - start
+    for _ in range(args.runs):
+        for precision, forward in forwards.items():
+            start = time.perf_counter()
+            keras.ops.convert_to_numpy(forward(images))
+            times[precision].append(time.perf_counter() - start)
+    results = {}
+    for precision in args.precisions:
+        results[precision] = {
+            "first_s": first[precision],
+            "median_s": float(np.median(times[precision])),
+            "matmul_gflops": _matmul_gflops(precision),
+        }
+        if args.profile_runs:
+            eager_s, shares = _profile(models[precision], images, args.profile_runs)
+            results[precision].update(eager_s=eager_s, shares=shares)
+    print(json.dumps({"backend": backend, "results": results}))
 
 
 def count_gflops(weights, variant):
@@ -154,8 +218,13 @@ def count_gflops(weights, variant):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--runs", type=int, default=10, help="timed frames per backend (default 10)")
+    parser.add_argument("--runs", type=int, default=10, help="timed frames per backend and precision (default 10)")
     parser.add_argument("--backends", nargs="+", default=["tensorflow", "jax", "torch"])
+    parser.add_argument("--precisions", nargs="+", default=["float32", "bfloat16"],
+                        choices=["float32", "bfloat16", "float16"])
+    parser.add_argument("--profile-runs", type=int, default=1,
+                        help="eager forward passes timed per layer (default 1; 0 skips the profile)")
+    parser.add_argument("--no-xla", action="store_true", help="skip the TensorFlow XLA rows")
     parser.add_argument("--weights", default=None, help="weights to load (default: random init)")
     parser.add_argument("--variant", default="full", choices=["full", "fpn", "basic"])
     parser.add_argument("--measure", action="store_true", help=argparse.SUPPRESS)
@@ -163,26 +232,41 @@ def main():
     if args.measure:
         return _measure(args)
 
+    print(f"machine: {describe()}")
     gflops = count_gflops(args.weights, args.variant)
-    print(f"PWOC-3D {args.variant}, {HEIGHT}x{WIDTH} frame, batch 1, float32: {gflops:.1f} GFLOP")
-    print(f"{'backend':<22}{'median s':>10}{'min s':>8}{'first s':>9}{'GFLOP/s':>9}"
-          f"{'matmul GFLOP/s':>16}{'peak MiB':>10}")
+    print(f"PWOC-3D {args.variant}, {HEIGHT}x{WIDTH} frame, batch 1: {gflops:.1f} GFLOP; "
+          f"median of {args.runs} frames, precisions interleaved")
+    print(f"{'backend':<18}{'precision':<11}{'median s':>10}{'first s':>9}{'GFLOP/s':>9}{'matmul GFLOP/s':>16}")
     variants = [(b, {}) for b in args.backends]
-    if "tensorflow" in args.backends:
+    if "tensorflow" in args.backends and not args.no_xla:
         variants.insert(1, ("tensorflow", {"PWOC3D_TF_JIT": "1"}))
+    profiles = []
     for backend, extra in variants:
         env = {**os.environ, "KERAS_BACKEND": backend, "TF_CPP_MIN_LOG_LEVEL": "2", **extra}
-        command = [sys.executable, __file__, "--measure", "--runs", str(args.runs), "--variant", args.variant]
+        command = [sys.executable, __file__, "--measure", "--runs", str(args.runs), "--variant", args.variant,
+                   "--precisions", *args.precisions, "--profile-runs", str(0 if extra else args.profile_runs)]
         if args.weights:
             command += ["--weights", args.weights]
         result = subprocess.run(command, env=env, capture_output=True, text=True)
         label = backend + (" (XLA)" if extra else "")
         if result.returncode != 0:
-            print(f"{label:<22}failed: {result.stderr.strip().splitlines()[-1]}")
+            print(f"{label:<18}failed: {result.stderr.strip().splitlines()[-1]}", flush=True)
             continue
-        r = json.loads(result.stdout.strip().splitlines()[-1])
-        print(f"{label:<22}{r['median_s']:>10.3f}{r['min_s']:>8.3f}{r['first_s']:>9.1f}"
-              f"{gflops / r['median_s']:>9.0f}{r['matmul_gflops']:>16.0f}{r['peak_mib']:>10.0f}")
+        measured = json.loads(result.stdout.strip().splitlines()[-1])["results"]
+        for precision, r in measured.items():
+            print(f"{label:<18}{precision:<11}{r['median_s']:>10.3f}{r['first_s']:>9.1f}"
+                  f"{gflops / r['median_s']:>9.0f}{r['matmul_gflops']:>16.0f}", flush=True)
+            if "shares" in r:
+                profiles.append((label, precision, r))
+    if profiles:
+        print("\nshare of an eager forward pass per kind of layer (casts at a layer's inputs count to it)")
+        print(f"{'backend':<18}{'precision':<11}{'eager s':>8}" + "".join(f"{row:>19}" for row in PROFILE_ROWS)
+              + f"{'rest':>7}")
+        for label, precision, r in profiles:
+            shares = r["shares"]
+            rest = 1.0 - sum(shares.values())
+            print(f"{label:<18}{precision:<11}{r['eager_s']:>8.2f}"
+                  + "".join(f"{100 * shares[row]:>18.1f}%" for row in PROFILE_ROWS) + f"{100 * rest:>6.1f}%")
 
 
 if __name__ == "__main__":
