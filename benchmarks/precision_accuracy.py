@@ -3,7 +3,7 @@
 Loads `--weights` (anything `load_pwoc3d` reads: .keras, .weights.h5, an
 authors' checkpoint, a published name) twice, under Keras' float32 policy and
 under mixed_bfloat16 (or mixed_float16 with `--precision float16`), and scores
-both on the held-out synthetic scenes of the "synthetic" preset (the split and
+both on the held-out synthetic scenes of the "synthetic" recipe (the split and
 table of `benchmarks/synthetic_accuracy.py` and `pwoc3d train`), next to the
 zero-motion estimate. Printed: the table, the max |difference| in pixels of
 the two scene flows over all frames, and the change of EPE SF (relative) and
@@ -32,21 +32,24 @@ def main():
     import keras
 
     from pwoc3d_keras.constants import PRECISIONS
+    from pwoc3d_keras.contract import PRED_SCENE_FLOW
+    from pwoc3d_keras.inference import Predictor
     from pwoc3d_keras.models import load_pwoc3d
-    from pwoc3d_keras.training import get_preset, preset_sources, score
     from pwoc3d_keras.training.evaluation import format_table
-    from pwoc3d_keras.training.scoring import predict_sample
+    from pwoc3d_keras.training.recipes import get_recipe
+    from pwoc3d_keras.training.scoring import score
+    from pwoc3d_keras.training.sources import recipe_sources
 
     print(f"machine: {describe()}; backend {keras.backend.backend()}")
-    models = {precision: load_pwoc3d(args.weights, dtype_policy=PRECISIONS[precision])
-              for precision in ("float32", args.precision)}
-    _, val_source = preset_sources(get_preset("synthetic"))
-    rows = {precision: f"PWOC-3D {precision}" for precision in models}
+    predictors = {precision: Predictor(load_pwoc3d(args.weights, dtype_policy=PRECISIONS[precision]))
+                  for precision in ("float32", args.precision)}
+    _, val_source = recipe_sources(get_recipe("synthetic"))
+    rows = {precision: f"PWOC-3D {precision}" for precision in predictors}
     latest, largest = {}, []
 
     def estimate(precision):
         def run(sample):
-            latest[precision] = predict_sample(models[precision], sample)
+            latest[precision] = predictors[precision].predict_batch([sample])[0][PRED_SCENE_FLOW]
             if precision == args.precision:
                 largest.append(float(np.abs(latest[precision] - latest["float32"]).max()))
             return latest[precision]
@@ -54,7 +57,7 @@ def main():
         return run
 
     # Methods run in order for each frame: float32 first, then the half type.
-    results = score(None, val_source, methods={rows[p]: estimate(p) for p in models})
+    results = score(None, val_source, methods={rows[p]: estimate(p) for p in predictors})
     height, width = val_source[0]["left_t0"].shape[:2]
     print(f"\n{args.weights}: {len(val_source)} held-out synthetic scenes, {height}x{width}")
     print(format_table(results))

@@ -60,8 +60,8 @@ def compile_for_recipe(model, recipe, steps_per_epoch, initial_step=0, jit_compi
 
     `initial_step` starts the learning-rate schedule there (the second stage of
     a staged run). `jit_compile` as `keras.Model.compile`. Under mixed_float16
-    Keras' compile wraps Adam in a LossScaleOptimizer (float16 gradients
-    underflow without it); bfloat16 has float32's range and needs none.
+    Keras' compile wraps the optimizer in a LossScaleOptimizer (float16
+    gradients underflow without it); bfloat16 has float32's range and needs none.
     """
     rate = recipe.learning_rate_schedule(steps_per_epoch)
     if recipe.optimizer == "adamw":

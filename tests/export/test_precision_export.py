@@ -3,7 +3,7 @@
 import numpy as np
 import tensorflow as tf
 
-from pwoc3d_keras.constants import SCENE_FLOW_KEY
+from pwoc3d_keras.contract import PRED_SCENE_FLOW
 from pwoc3d_keras.export import export_pwoc3d
 from pwoc3d_keras.models import load_pwoc3d
 from export_checks import random_images
@@ -23,8 +23,8 @@ def test_a_bfloat16_saved_model_computes_in_bfloat16(recipe_checkpoint, tmp_path
     signature = tf.saved_model.load(str(tmp_path / "1")).signatures["serving_default"]
     assert _convolution_dtypes(signature) == {"bfloat16"}
     images = random_images(1, 64, 128)
-    served = signature(**{key: tf.constant(value) for key, value in images.items()})[SCENE_FLOW_KEY]
+    served = signature(**{key: tf.constant(value) for key, value in images.items()})[PRED_SCENE_FLOW]
     assert served.dtype == tf.float32
-    expected = model.predict(images, verbose=0)[SCENE_FLOW_KEY]
+    expected = model.predict(images, verbose=0)[PRED_SCENE_FLOW]
     # The same bfloat16 graph: equal up to the rounding of one bfloat16 step here and there.
     np.testing.assert_allclose(served.numpy(), expected, rtol=0, atol=1e-2 * np.abs(expected).max())

@@ -4,13 +4,13 @@ import keras
 import numpy as np
 import pytest
 
-from pwoc3d_keras.constants import IMAGE_KEYS, OCCLUSION_KEY, SCENE_FLOW_KEY
+from pwoc3d_keras.contract import IMAGE_KEYS, PRED_OCCLUSION, PRED_SCENE_FLOW
 from pwoc3d_keras.layers import CostVolume, OcclusionMask, Postprocessing, Preprocessing, SceneFlowWarp
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, PWOC3DLayer, load_pwoc3d
 from pwoc3d_keras.training.pipeline import make_dataset
-from pwoc3d_keras.training.presets import get_preset
+from pwoc3d_keras.training.recipes import get_recipe
 from pwoc3d_keras.training.sources import dataset_split
-from pwoc3d_keras.training.trainer import compile_for_preset
+from pwoc3d_keras.training.trainer import compile_for_recipe
 from recipe import SCENES
 
 pytestmark = pytest.mark.multibackend
@@ -142,22 +142,22 @@ def test_half_precision_stays_within_its_bound_of_float32(policy, recipe_checkpo
     # One scene in float16: TensorFlow's CPU float16 convolutions are slow.
     for scene in SCENES if policy == "mixed_bfloat16" else SCENES[:1]:
         outputs = model.predict(recipe_scenes[scene], verbose=0)
-        difference = np.abs(outputs[SCENE_FLOW_KEY] - float32_predictions[scene][SCENE_FLOW_KEY]).max()
+        difference = np.abs(outputs[PRED_SCENE_FLOW] - float32_predictions[scene][PRED_SCENE_FLOW]).max()
         # Above float32's run-to-run noise (1e-5 of the outputs' 13 px): the half type is in use.
         assert 1e-3 < difference <= BOUND_PX[policy], (scene, difference)
-        masks = np.abs(outputs[OCCLUSION_KEY] - float32_predictions[scene][OCCLUSION_KEY]).max()
+        masks = np.abs(outputs[PRED_OCCLUSION] - float32_predictions[scene][PRED_OCCLUSION]).max()
         assert masks <= 0.05, (scene, masks)
 
 
 @pytest.mark.parametrize("policy", sorted(MIXED))
 def test_fit_lowers_the_loss(policy):
     """Ten steps on one fixed 64x64 batch at a high rate overfit it; float16 gets loss scaling."""
-    preset = get_preset("synthetic", learning_rates=(1e-3,), boundary_epochs=())
+    recipe = get_recipe("synthetic", learning_rates=(1e-3,), boundary_epochs=(), schedule="piecewise")
     model = PWOC3D(PWOC3DConfig(variant="basic", dtype_policy=policy))
     source = dataset_split("synthetic", "train", synthetic_shape=(1, 64, 64))
     inputs, targets = next(iter(make_dataset(source, output_keys=list(model.output))))
     # No XLA: its compilation of the backward pass is most of this test's time on a CPU.
-    compile_for_preset(model, preset, steps_per_epoch=1, jit_compile=False)
+    compile_for_recipe(model, recipe, steps_per_epoch=1, jit_compile=False)
     scaled = isinstance(model.optimizer, keras.optimizers.LossScaleOptimizer)
     assert scaled == (policy == "mixed_float16")
     inputs = {k: v.numpy() for k, v in inputs.items()}
