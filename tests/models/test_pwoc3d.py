@@ -105,7 +105,8 @@ def test_bad_input_gets_a_clear_error(images, message):
 
 
 def test_config_round_trip():
-    config = PWOC3DConfig(variant="fpn", search_range=3, mean_pixel=(0.1, 0.2, 0.3), rescale_output=True)
+    config = PWOC3DConfig(variant="fpn", search_range=3, mean_pixel=(0.1, 0.2, 0.3), rescale_output=True,
+                          dtype_policy="mixed_bfloat16")
     assert PWOC3DConfig.from_dict(config.to_dict()) == config
     model = PWOC3D(config)
     assert PWOC3D.from_config(model.get_config()).pwoc3d_config == config
