@@ -80,7 +80,7 @@ def test_a_one_filter_convolution_trains_with_the_gradient_of_a_numpy_loop():
     rng = np.random.default_rng(5)
     x = rng.normal(size=(2, 5, 6, 16)).astype(np.float32)
     target = rng.normal(size=(2, 5, 6, 1)).astype(np.float32)
-    layer = conv(1, "conv_mask", activation=None)
+    layer = conv(1, "conv_mask", "float32", activation=None)
     model = keras.Sequential([keras.Input((5, 6, 16)), layer])
     kernel = keras.ops.convert_to_numpy(layer.kernel).astype(np.float64)
     padded = np.pad(x.astype(np.float64), ((0, 0), (1, 1), (1, 1), (0, 0)))
