@@ -36,3 +36,7 @@ MEAN_PIXELS = {
 # The Keras dtype policies PWOC-3D runs under, by the name of `--precision`
 # (the dtype its convolutions compute in). Weights are float32 in all three.
 PRECISIONS = {"float32": "float32", "bfloat16": "mixed_bfloat16", "float16": "mixed_float16"}
+
+# `--distribute`: one device, TensorFlow's MirroredStrategy (one host) or
+# MultiWorkerMirroredStrategy (several), Keras' DataParallel (JAX).
+DISTRIBUTIONS = ("none", "mirrored", "multi-worker", "data-parallel")

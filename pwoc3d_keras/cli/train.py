@@ -11,7 +11,7 @@ PICTURE_FOLDER = "pictures"
 
 
 def add_parser(subparsers):
-    from pwoc3d_keras.constants import VARIANTS
+    from pwoc3d_keras.constants import DISTRIBUTIONS, VARIANTS
     from pwoc3d_keras.training.recipes import LOSSES, RECIPES
 
     synthetic = RECIPES["synthetic"]
@@ -49,6 +49,11 @@ def add_parser(subparsers):
                         help="stop after this many minutes (default: the recipe's; 0 for none); the synthetic "
                              "recipe stretches its schedule to the budget unless --epochs is given")
     parser.add_argument("--seed", type=int, default=0, help="seed of data order, augmentation, scenes (default 0)")
+    parser.add_argument("--distribute", default="none", choices=DISTRIBUTIONS,
+                        help="train on the devices of this host: 'mirrored' (TensorFlow, its GPUs), "
+                             "'data-parallel' (JAX, the devices of this process); 'multi-worker' (TensorFlow's "
+                             "several hosts) is refused, the installed Keras cannot fit under it. --batch-size is "
+                             "then the global batch (default %(default)s; docs/distributed.md)")
     add_precision_argument(parser)
     parser.set_defaults(run=run)
 
@@ -82,8 +87,10 @@ def run(args):
     from pwoc3d_keras.training.recipes import get_recipe
     from pwoc3d_keras.training.scoring import score
     from pwoc3d_keras.training.sources import recipe_sources
+    from pwoc3d_keras.training.distribution import make_distribution
     from pwoc3d_keras.training.trainer import train
 
+    distribution = make_distribution(args.distribute)
     recipe = get_recipe(args.recipe)
     output = args.output or os.path.join("runs", recipe.name)
     model, _ = train(
@@ -91,6 +98,7 @@ def run(args):
         weights=args.weights, epochs=args.epochs, steps_per_epoch=args.steps_per_epoch,
         batch_size=args.batch_size, loss=args.loss, staged=args.staged,
         time_budget=_budget_seconds(args, recipe), seed=args.seed, dtype_policy=PRECISIONS[args.precision],
+        distribute=distribution,
     )
     _, val_source = recipe_sources(recipe, args.data_root, args.seed)
     print(f"\nscoring the trained model on the {recipe.name} validation split ({len(val_source)} frames)")

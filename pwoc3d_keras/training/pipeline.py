@@ -88,6 +88,7 @@ def make_dataset(
     output_keys=(PRED_SCENE_FLOW,) + MULTISCALE_KEYS,
     prefetch=tf.data.AUTOTUNE,
     cache=False,
+    drop_remainder=None,
 ):
     """Builds the training or evaluation `tf.data.Dataset` of a dataset sequence.
 
@@ -112,6 +113,8 @@ def make_dataset(
         output_keys: the model outputs that receive the target.
         prefetch: batches to prefetch, `tf.data.AUTOTUNE`, or None for none.
         cache: keep every loaded sample in memory (before crop and augmentation).
+        drop_remainder: leave out a last batch of fewer than `batch_size`
+            samples; None: when repeating.
 
     Returns:
         A `tf.data.Dataset` of (inputs, targets), or of inputs alone when the source
@@ -147,7 +150,7 @@ def make_dataset(
         return {key: value for key, value in sample.items() if key in _FORMAT_KEYS}
 
     dataset = elements.map(load_and_prepare, num_parallel_calls=num_parallel_calls, deterministic=True)
-    dataset = dataset.batch(batch_size, drop_remainder=repeat)
+    dataset = dataset.batch(batch_size, drop_remainder=repeat if drop_remainder is None else drop_remainder)
     dataset = dataset.map(lambda batch: _to_model_format(batch, output_keys))
     if prefetch is not None:
         dataset = dataset.prefetch(prefetch)

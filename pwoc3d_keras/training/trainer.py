@@ -16,6 +16,10 @@ remaining epochs train it with occlusion in `output_dir`, the learning-rate
 schedule continuing where the first stage's epochs end. With a time budget and
 the recipe's `stage_one_time_share`, the first stage stops at that share of the
 budget even if its epochs are not done.
+
+Several devices (`distribute`, see `distribution.py`): the models and
+optimizers are built under the distribution's scope, and the batch size is
+the global batch.
 """
 
 import dataclasses
@@ -29,6 +33,7 @@ from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.io.atomic import check_output_folder
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, load_pwoc3d
 from pwoc3d_keras.training.callbacks import TimeBudget, training_callbacks
+from pwoc3d_keras.training.distribution import Distribution, make_distribution
 from pwoc3d_keras.training.losses import FineTuningLoss, multiscale_loss
 from pwoc3d_keras.training.metrics import scene_flow_metrics
 from pwoc3d_keras.training.pipeline import make_dataset
@@ -86,12 +91,16 @@ def compile_for_recipe(model, recipe, steps_per_epoch, initial_step=0, jit_compi
         model.optimizer.iterations.assign(initial_step)
 
 
-def build_datasets(recipe, train_source, val_source, output_keys, seed=0):
+def build_datasets(recipe, train_source, val_source, output_keys, seed=0, replicas=1):
     """(training dataset, validation dataset) of a recipe.
 
     Training batches are shuffled, cropped, augmented and repeated forever;
     validation runs once over the split at batch 1. Synthetic validation
     samples are cached: they are few and rendering them is the slow part.
+
+    With several `replicas` validation batches hold one frame per replica and
+    the split's last frames that fill no whole batch are left out (each
+    replica needs a frame; the final scores use every frame).
     """
     train = make_dataset(
         train_source,
@@ -105,7 +114,8 @@ def build_datasets(recipe, train_source, val_source, output_keys, seed=0):
         seed=seed,
         output_keys=output_keys,
     )
-    val = make_dataset(val_source, batch_size=1, output_keys=output_keys, cache=recipe.dataset == "synthetic")
+    val = make_dataset(val_source, batch_size=replicas, output_keys=output_keys, cache=recipe.dataset == "synthetic",
+                       drop_remainder=replicas > 1)
     return train, val
 
 
@@ -119,6 +129,7 @@ class TrainingRun:
         steps_per_epoch: the recipe's, or one pass over `train_source`.
         seed, verbose, callbacks, jit_compile, run_eagerly: as `train`.
         budget: the run's `TimeBudget`, or None.
+        distribution: the run's `distribution.Distribution`.
     """
 
     recipe: TrainingRecipe
@@ -131,11 +142,13 @@ class TrainingRun:
     callbacks: tuple
     jit_compile: object
     run_eagerly: bool
+    distribution: object
 
 
 def _fit_stage(model, run, output_dir, epochs, initial_epoch, stage_budget=None):
     os.makedirs(output_dir, exist_ok=True)
-    train_data, val_data = build_datasets(run.recipe, run.train_source, run.val_source, list(model.output), run.seed)
+    train_data, val_data = build_datasets(run.recipe, run.train_source, run.val_source, list(model.output), run.seed,
+                                          run.distribution.replicas)
     compile_for_recipe(model, run.recipe, run.steps_per_epoch, initial_epoch * run.steps_per_epoch,
                        run.jit_compile, run.run_eagerly)
     budget = [b for b in (run.budget, stage_budget) if b is not None]
@@ -198,6 +211,7 @@ def train(
     jit_compile="auto",
     run_eagerly=False,
     dtype_policy=None,
+    distribute="none",
 ):
     """Train PWOC-3D with a recipe; resume if `output_dir` holds a backup.
 
@@ -226,21 +240,26 @@ def train(
             the minutes a CPU spends compiling the full model, for tiny runs).
         dtype_policy: "float32", "mixed_bfloat16" or "mixed_float16" (loss
             scaling added), or None for Keras' global policy.
+        distribute: one of `constants.DISTRIBUTIONS`, or a `Distribution`
+            made by `make_distribution`; the batch size is then the global batch.
 
     Returns:
         (model, history): the trained model (the "fpn" one if a staged run's
         budget ran out in its first stage) and the `History` of its last fit.
 
     Raises:
-        PWOC3DError: an unknown recipe, variant or loss, a staged run of
-            another variant, a fine-tuning recipe without `weights`, or an
-            `output_dir` that is a file.
+        PWOC3DError: an unknown recipe, variant, loss or distribution, a
+            staged run of another variant, a fine-tuning recipe without
+            `weights`, a distribution the backend lacks, a batch size that does
+            not split over the replicas, or an `output_dir` that is a file.
         FormatError: `output_dir` holds a backup none of whose generations is usable.
         StorageError: the disk refused a write (nothing finished is lost).
         FileNotFoundError: `data_root` or `weights` is missing.
     """
+    distribution = distribute if isinstance(distribute, Distribution) else make_distribution(distribute)
     overrides = {"epochs": epochs, "steps_per_epoch": steps_per_epoch, "batch_size": batch_size, "loss": loss}
     recipe, staged = _run_recipe(recipe, overrides, variant, staged, weights, time_budget)
+    distribution.check_batch_size(recipe.batch_size)
     check_output_folder(output_dir, "training output")
     train_source, val_source = recipe_sources(recipe, data_root, seed)
     run = TrainingRun(
@@ -254,8 +273,14 @@ def train(
         callbacks=tuple(callbacks),
         jit_compile=jit_compile,
         run_eagerly=run_eagerly,
+        distribution=distribution,
     )
+    with distribution.scope():
+        return _train_stages(run, output_dir, variant, staged, weights, time_budget, dtype_policy)
 
+
+def _train_stages(run, output_dir, variant, staged, weights, time_budget, dtype_policy):
+    recipe = run.recipe
     first_epoch = 0
     model = build_model("fpn" if staged else variant, recipe.mean_pixel, weights, dtype_policy)
     if staged:

@@ -1,0 +1,86 @@
+"""A child process of tests/training/test_distribution.py.
+
+Device counts must be set before the backend starts, so each distributed check runs in its own interpreter:
+
+    python distributed_child.py compare DISTRIBUTE FOLDER
+        trains a few steps on one device and under DISTRIBUTE from the same
+        weights and data, and writes FOLDER/compare.json: the largest
+        |difference| of each weight, relative to that weight's largest |value|.
+        TensorFlow gets two logical CPU devices; JAX its devices from XLA_FLAGS.
+    python distributed_child.py train DISTRIBUTE FOLDER
+        `pwoc3d_keras.training.train` under DISTRIBUTE: two epochs of two
+        steps into FOLDER/run.
+"""
+
+import json
+import os
+import sys
+
+import keras
+import numpy as np
+
+if keras.backend.backend() == "tensorflow":
+    import tensorflow as tf
+
+    (cpu,) = tf.config.list_physical_devices("CPU")
+    tf.config.set_logical_device_configuration(cpu, [tf.config.LogicalDeviceConfiguration()] * 2)
+
+from pwoc3d_keras.models import PWOC3D, PWOC3DConfig  # noqa: E402
+from pwoc3d_keras.training import recipes  # noqa: E402
+from pwoc3d_keras.training.distribution import make_distribution  # noqa: E402
+from pwoc3d_keras.training.losses import multiscale_loss  # noqa: E402
+from pwoc3d_keras.training.sources import recipe_sources  # noqa: E402
+from pwoc3d_keras.training.trainer import build_datasets, train  # noqa: E402
+
+def _weights(model):
+    """{"index:path": value}; paths alone repeat across the sub-networks."""
+    return {f"{index}:{variable.path}": keras.ops.convert_to_numpy(variable) for index, variable in enumerate(model.weights)}
+
+
+def compare(distribute, folder):
+    """Three SGD steps of the basic variant on one device and under `distribute`, from the same weights."""
+    # Two training scenes, batch 2, no crops or augmentation: every batch holds
+    # both scenes, so both runs see the same batches although Keras' TensorFlow
+    # trainer draws one batch under a strategy to build the model, which shifts
+    # that run's shuffled order. SGD, not the recipe's Adam: Adam divides each
+    # gradient by its own size, so a weight whose gradient is at rounding level
+    # moves by +-lr on either run and a bound on the weights tests nothing.
+    recipe = recipes.get_recipe("synthetic", frame_size=(64, 64), synthetic_size=(2, 2), batch_size=2,
+                                crop_size=None, augment=False, vertical_flip=False, temporal_flip=False)
+    train_source, val_source = recipe_sources(recipe, None, seed=0)
+    start = _weights(PWOC3D(PWOC3DConfig(variant="basic")))
+    trained = {}
+    for key, name in (("one", "none"), ("many", distribute)):
+        distribution = make_distribution(name)
+        with distribution.scope():
+            model = PWOC3D(PWOC3DConfig(variant="basic"))
+            model.set_weights(list(start.values()))
+            losses, loss_weights = multiscale_loss(recipe.loss, recipe.loss_weights)
+            model.compile(optimizer=keras.optimizers.SGD(0.05), loss=losses, loss_weights=loss_weights)
+            batches, _ = build_datasets(recipe, train_source, val_source, list(model.output), 0,
+                                        distribution.replicas)
+            model.fit(batches, epochs=1, steps_per_epoch=3, verbose=0)
+        trained[key] = _weights(model)
+        trained[key + "_replicas"] = distribution.replicas
+    one, many = trained["one"], trained["many"]
+
+    def relative(a, b):
+        return {path: float(np.max(np.abs(a[path] - b[path])) / max(float(np.max(np.abs(a[path]))), 1e-12))
+                for path in a}
+
+    with open(os.path.join(folder, "compare.json"), "w") as f:
+        json.dump({"difference": relative(one, many), "moved": relative(one, start),
+                   "replicas": trained["many_replicas"]}, f)
+
+
+def run_train(distribute, folder):
+    recipe = recipes.get_recipe("synthetic", frame_size=(64, 64), synthetic_size=(4, 2), batch_size=2,
+                                steps_per_epoch=2).with_epochs(2)
+    train(recipe, os.path.join(folder, "run"), variant="basic", staged=False, verbose=0, distribute=distribute)
+
+
+if __name__ == "__main__":
+    if sys.argv[1] == "compare":
+        compare(sys.argv[2], sys.argv[3])
+    else:
+        run_train(sys.argv[2], sys.argv[3])
