@@ -26,6 +26,11 @@ CHILD = os.path.join(os.path.dirname(__file__), "distributed_child.py")
 # its value is its few updates, summed in another order) and 1.1e-6 (JAX, two
 # host devices); the median weight differs by 5e-6 and 8e-8.
 SAME_WEIGHTS = 1e-3
+# Each engine on two devices of this CPU: two logical TensorFlow CPUs, two XLA host devices.
+TWO_REPLICAS = pytest.mark.parametrize("distribute, backend, flags", [
+    ("mirrored", "tensorflow", None),
+    ("data-parallel", "jax", "--xla_force_host_platform_device_count=2"),
+])
 
 
 def _environment(**variables):
@@ -73,10 +78,7 @@ def test_jax_over_several_processes_is_refused_rather_than_run_apart():
     assert "data-parallel over 2 processes (KERAS_DISTRIBUTION_NUM_PROCESSES) is not supported yet" in result.stderr
 
 
-@pytest.mark.parametrize("distribute, backend, flags", [
-    ("mirrored", "tensorflow", None),
-    ("data-parallel", "jax", "--xla_force_host_platform_device_count=2"),
-])
+@TWO_REPLICAS
 def test_two_replicas_give_the_weights_of_one_device(tmp_path, distribute, backend, flags):
     env = _environment(KERAS_BACKEND=backend, **({"XLA_FLAGS": flags} if flags else {}))
     result = subprocess.run([sys.executable, CHILD, "compare", distribute, str(tmp_path)], env=env,
@@ -92,10 +94,7 @@ def test_two_replicas_give_the_weights_of_one_device(tmp_path, distribute, backe
 
 
 
-@pytest.mark.parametrize("distribute, backend, flags", [
-    ("mirrored", "tensorflow", None),
-    ("data-parallel", "jax", "--xla_force_host_platform_device_count=2"),
-])
+@TWO_REPLICAS
 def test_train_runs_on_two_replicas_and_validates_a_frame_on_each(tmp_path, distribute, backend, flags):
     env = _environment(KERAS_BACKEND=backend, **({"XLA_FLAGS": flags} if flags else {}))
     result = subprocess.run([sys.executable, CHILD, "train", distribute, str(tmp_path)], env=env,
