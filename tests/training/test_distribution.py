@@ -78,12 +78,16 @@ def test_jax_over_several_processes_is_refused_rather_than_run_apart():
     assert "data-parallel over 2 processes (KERAS_DISTRIBUTION_NUM_PROCESSES) is not supported yet" in result.stderr
 
 
-@TWO_REPLICAS
-def test_two_replicas_give_the_weights_of_one_device(tmp_path, distribute, backend, flags):
+def _run_child(mode, distribute, backend, flags, folder):
     env = _environment(KERAS_BACKEND=backend, **({"XLA_FLAGS": flags} if flags else {}))
-    result = subprocess.run([sys.executable, CHILD, "compare", distribute, str(tmp_path)], env=env,
+    result = subprocess.run([sys.executable, CHILD, mode, distribute, str(folder)], env=env,
                             capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stderr[-3000:]
+
+
+@TWO_REPLICAS
+def test_two_replicas_give_the_weights_of_one_device(tmp_path, distribute, backend, flags):
+    _run_child("compare", distribute, backend, flags, tmp_path)
     figures = json.loads((tmp_path / "compare.json").read_text())
     assert figures["replicas"] == 2
     trained = [path for path in figures["moved"] if "mean_pixel" not in path]
@@ -92,14 +96,9 @@ def test_two_replicas_give_the_weights_of_one_device(tmp_path, distribute, backe
     assert figures["difference"][worst] < SAME_WEIGHTS, (worst, figures["difference"][worst])
 
 
-
-
 @TWO_REPLICAS
 def test_train_runs_on_two_replicas_and_validates_a_frame_on_each(tmp_path, distribute, backend, flags):
-    env = _environment(KERAS_BACKEND=backend, **({"XLA_FLAGS": flags} if flags else {}))
-    result = subprocess.run([sys.executable, CHILD, "train", distribute, str(tmp_path)], env=env,
-                            capture_output=True, text=True, timeout=900)
-    assert result.returncode == 0, result.stderr[-3000:]
+    _run_child("train", distribute, backend, flags, tmp_path)
     with open(tmp_path / "run" / TRAINING_LOG) as f:
         rows = list(csv.DictReader(f))
     assert [int(row["epoch"]) for row in rows] == [0, 1]
