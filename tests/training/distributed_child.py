@@ -1,6 +1,7 @@
 """A child process of tests/training/test_distribution.py.
 
-Device counts must be set before the backend starts, so each distributed check runs in its own interpreter:
+Device counts must be set before the backend starts, so each distributed
+check runs in its own interpreter:
 
     python distributed_child.py compare DISTRIBUTE FOLDER
         trains a few steps on one device and under DISTRIBUTE from the same
@@ -32,9 +33,11 @@ from pwoc3d_keras.training.losses import multiscale_loss  # noqa: E402
 from pwoc3d_keras.training.sources import recipe_sources  # noqa: E402
 from pwoc3d_keras.training.trainer import build_datasets, train  # noqa: E402
 
+
 def _weights(model):
     """{"index:path": value}; paths alone repeat across the sub-networks."""
-    return {f"{index}:{variable.path}": keras.ops.convert_to_numpy(variable) for index, variable in enumerate(model.weights)}
+    return {f"{index}:{variable.path}": keras.ops.convert_to_numpy(variable)
+            for index, variable in enumerate(model.weights)}
 
 
 def compare(distribute, folder):
