@@ -50,10 +50,11 @@ def add_parser(subparsers):
                              "recipe stretches its schedule to the budget unless --epochs is given")
     parser.add_argument("--seed", type=int, default=0, help="seed of data order, augmentation, scenes (default 0)")
     parser.add_argument("--distribute", default="none", choices=DISTRIBUTIONS,
-                        help="train on the devices of this host: 'mirrored' (TensorFlow, its GPUs), "
-                             "'data-parallel' (JAX, the devices of this process); 'multi-worker' (TensorFlow's "
-                             "several hosts) is refused, the installed Keras cannot fit under it. --batch-size is "
-                             "then the global batch (default %(default)s; docs/distributed.md)")
+                        help="train on several devices: 'mirrored' (TensorFlow, the GPUs of this host), "
+                             "'data-parallel' (JAX, every device of every process; several hosts with the "
+                             "KERAS_DISTRIBUTION_* variables); 'multi-worker' (TensorFlow's several hosts) is "
+                             "refused, the installed Keras cannot fit under it. --batch-size is then the global "
+                             "batch and only process 0 writes (default %(default)s; docs/distributed.md)")
     add_precision_argument(parser)
     parser.set_defaults(run=run)
 
@@ -88,7 +89,7 @@ def run(args):
     from pwoc3d_keras.training.scoring import score
     from pwoc3d_keras.training.sources import recipe_sources
     from pwoc3d_keras.training.distribution import make_distribution
-    from pwoc3d_keras.training.trainer import train
+    from pwoc3d_keras.training.trainer import process_local_copy, train
 
     distribution = make_distribution(args.distribute)
     recipe = get_recipe(args.recipe)
@@ -100,6 +101,10 @@ def run(args):
         time_budget=_budget_seconds(args, recipe), seed=args.seed, dtype_policy=PRECISIONS[args.precision],
         distribute=distribution,
     )
+    if not distribution.is_chief:
+        return EXIT_OK
+    if distribution.processes > 1:
+        model = process_local_copy(model)
     _, val_source = recipe_sources(recipe, args.data_root, args.seed)
     print(f"\nscoring the trained model on the {recipe.name} validation split ({len(val_source)} frames)")
     # On the synthetic scenes, which have no published results, the classical

@@ -16,6 +16,7 @@ import json
 import logging
 import math
 import os
+import tempfile
 import time
 
 import keras
@@ -45,22 +46,27 @@ class TimeBudget(keras.callbacks.Callback):
 
     The interrupted epoch still ends normally (validation, logs, backup), so
     nothing finished is lost; `stopped` tells whether the budget ran out.
+
+    `any_process` (`Distribution.any_process`) makes the decision collective in a
+    run of several processes: their clocks differ, and a process that stopped
+    alone would leave the others waiting in their next all-reduce.
     """
 
-    def __init__(self, seconds):
+    def __init__(self, seconds, any_process=bool):
         super().__init__()
         if seconds <= 0:
             raise ValueError(f"time budget must be > 0 seconds, got {seconds}")
         self.seconds = float(seconds)
         self.stopped = False
         self._start = None
+        self._any_process = any_process
 
     def on_train_begin(self, logs=None):
         if self._start is None:
             self._start = time.monotonic()
 
     def on_train_batch_end(self, batch, logs=None):
-        if time.monotonic() - self._start >= self.seconds:
+        if self._any_process(time.monotonic() - self._start >= self.seconds):
             self.stopped = True
             self.model.stop_training = True
 
@@ -84,20 +90,30 @@ class RunState(keras.callbacks.Callback):
     reported (logged with its path) and the one before is tried. Raises
     FormatError naming the damaged files, and what to delete, when none is
     usable.
+
+    A process that is not the run's chief (`is_chief=False`, a run over
+    several processes) resumes from the same backup and writes nothing to the
+    run's folder. It still writes each epoch's weights, into a scratch folder
+    it then deletes: under JAX's multi-process arrays writing the weights is
+    a collective, and a process that skipped it would leave the chief waiting.
     """
 
-    def __init__(self, output_dir, monitor=BEST_MONITOR):
+    def __init__(self, output_dir, monitor=BEST_MONITOR, is_chief=True):
         super().__init__()
         self.output_dir = os.fspath(output_dir)
         self.backup_dir = os.path.join(self.output_dir, BACKUP_FOLDER)
         self.monitor = monitor
+        self.is_chief = is_chief
         self.generation = None
+        self._worker_record = None
 
     def on_train_begin(self, logs=None):
         self.generation = self._restore()
         if self.generation is None:
             return
         self.model._initial_epoch = self.generation.epoch
+        if not self.is_chief:
+            return
         if "log" not in self.generation.record:
             self._adopt_keras_backup()
         self._publish(best_changed=True)
@@ -145,16 +161,22 @@ class RunState(keras.callbacks.Callback):
         if self.monitor not in logs:
             raise KeyError(f"RunState monitors {self.monitor!r}, which the epoch's logs lack; they hold {sorted(logs)}")
         value = float(logs[self.monitor])
-        before = self.generation.record if self.generation is not None else {"log": [], "best": None}
-        best = before["best"]
+        before = self._last_record()
+        best = before.get("best")
         improved = value < (best["value"] if best is not None else math.inf)
         if improved:
             best = {"epoch": epoch + 1, "monitor": self.monitor, "value": value}
         writers = {"state": lambda path: write_weights(self.model, path)}
-        kept = {}
         if improved:
             writers["best"] = lambda path: save_network_weights(self.model, path)
-        elif self.generation is not None and "best" in self.generation.files:
+        if not self.is_chief:
+            self._worker_record = {"log": [], "best": best}
+            with tempfile.TemporaryDirectory(prefix="pwoc3d-worker-") as scratch:
+                for role, write in writers.items():
+                    write(os.path.join(scratch, f"{role}.weights.h5"))
+            return
+        kept = {}
+        if not improved and self.generation is not None and "best" in self.generation.files:
             name = self.generation.files["best"]
             kept = {"files": {"best": name}, "sha256": {name: self.generation.record["sha256"][name]}}
         row = {"epoch": epoch, **{key: float(value) for key, value in logs.items()}}
@@ -162,6 +184,14 @@ class RunState(keras.callbacks.Callback):
             self.backup_dir, epoch + 1, writers, {**kept, "log": before["log"] + [row], "best": best}
         )
         self._publish(best_changed=improved)
+
+    def _last_record(self):
+        """The log and best so far: this process's own, else the generation it resumed from."""
+        if self._worker_record is not None:
+            return self._worker_record
+        if self.generation is not None:
+            return self.generation.record
+        return {"log": [], "best": None}
 
     def _publish(self, best_changed):
         """Rewrite the training log, and the best weights if `best_changed`, from the current generation."""
@@ -194,23 +224,25 @@ def tensorboard_available():
     return importlib.util.find_spec("tensorboard") is not None
 
 
-def training_callbacks(output_dir, time_budget=None, monitor=BEST_MONITOR):
+def training_callbacks(output_dir, time_budget=None, monitor=BEST_MONITOR, is_chief=True):
     """The callbacks of a run writing to `output_dir` (layout in the module docstring).
 
     Args:
         output_dir: the run's folder.
         time_budget: seconds after which training stops, or None.
         monitor: the logged value whose minimum selects the best weights.
+        is_chief: False in the other processes of a run over several
+            processes: they resume from the folder but write nothing to it.
 
     Returns:
         A list of callbacks; a `TimeBudget`, when given, comes last.
     """
     # The backup is kept after the run ends, so that rerunning into the same
     # folder continues a stopped or finished run.
-    callbacks = [RunState(output_dir, monitor)]
+    callbacks = [RunState(output_dir, monitor, is_chief)]
     # Keras' TensorBoard callback writes through the `tensorboard` package,
     # which tensorflow-cpu does not pull in; without it the CSV log remains.
-    if tensorboard_available():
+    if is_chief and tensorboard_available():
         callbacks.append(keras.callbacks.TensorBoard(os.path.join(output_dir, "logs")))
     if time_budget is not None:
         callbacks.append(TimeBudget(time_budget))

@@ -17,9 +17,9 @@ schedule continuing where the first stage's epochs end. With a time budget and
 the recipe's `stage_one_time_share`, the first stage stops at that share of the
 budget even if its epochs are not done.
 
-Several devices (`distribute`, see `distribution.py`): the models and
-optimizers are built under the distribution's scope, and the batch size is
-the global batch.
+Several devices or hosts (`distribute`, see `distribution.py`): the models
+and optimizers are built under the distribution's scope, the batch size is
+the global batch, and only the chief process writes to `output_dir`.
 """
 
 import dataclasses
@@ -91,6 +91,18 @@ def compile_for_recipe(model, recipe, steps_per_epoch, initial_step=0, jit_compi
         model.optimizer.iterations.assign(initial_step)
 
 
+def process_local_copy(model):
+    """PWOC-3D `model` rebuilt on this process's devices alone, with its weights (not its optimizer).
+
+    After a run over several processes the weights span the devices of all
+    of them, and every computation with them is a collective; the chief
+    scores and pictures a copy on its own.
+    """
+    copy = PWOC3D(model.pwoc3d_config)
+    copy.set_weights(model.get_weights())
+    return copy
+
+
 def build_datasets(recipe, train_source, val_source, output_keys, seed=0, replicas=1):
     """(training dataset, validation dataset) of a recipe.
 
@@ -146,7 +158,9 @@ class TrainingRun:
 
 
 def _fit_stage(model, run, output_dir, epochs, initial_epoch, stage_budget=None):
-    os.makedirs(output_dir, exist_ok=True)
+    chief = run.distribution.is_chief
+    if chief:
+        os.makedirs(output_dir, exist_ok=True)
     train_data, val_data = build_datasets(run.recipe, run.train_source, run.val_source, list(model.output), run.seed,
                                           run.distribution.replicas)
     compile_for_recipe(model, run.recipe, run.steps_per_epoch, initial_epoch * run.steps_per_epoch,
@@ -158,7 +172,7 @@ def _fit_stage(model, run, output_dir, epochs, initial_epoch, stage_budget=None)
         initial_epoch=initial_epoch,
         steps_per_epoch=run.steps_per_epoch,
         validation_data=val_data,
-        callbacks=training_callbacks(output_dir) + budget + list(run.callbacks),
+        callbacks=training_callbacks(output_dir, is_chief=chief) + budget + list(run.callbacks),
         verbose=run.verbose,
     )
 
@@ -241,7 +255,8 @@ def train(
         dtype_policy: "float32", "mixed_bfloat16" or "mixed_float16" (loss
             scaling added), or None for Keras' global policy.
         distribute: one of `constants.DISTRIBUTIONS`, or a `Distribution`
-            made by `make_distribution`; the batch size is then the global batch.
+            made by `make_distribution`; the batch size is then the global
+            batch. Only the chief process writes `output_dir`.
 
     Returns:
         (model, history): the trained model (the "fpn" one if a staged run's
@@ -269,7 +284,7 @@ def train(
         steps_per_epoch=recipe.steps_per_epoch or max(1, len(train_source) // recipe.batch_size),
         seed=seed,
         verbose=verbose,
-        budget=TimeBudget(time_budget) if time_budget is not None else None,
+        budget=TimeBudget(time_budget, distribution.any_process) if time_budget is not None else None,
         callbacks=tuple(callbacks),
         jit_compile=jit_compile,
         run_eagerly=run_eagerly,
@@ -289,7 +304,7 @@ def _train_stages(run, output_dir, variant, staged, weights, time_budget, dtype_
         # machine still ends with the occlusion-aware model.
         stage_budget = None
         if time_budget is not None and recipe.stage_one_time_share is not None:
-            stage_budget = TimeBudget(time_budget * recipe.stage_one_time_share)
+            stage_budget = TimeBudget(time_budget * recipe.stage_one_time_share, run.distribution.any_process)
         history = _fit_stage(model, run, os.path.join(output_dir, STAGE_ONE_FOLDER), first_epoch, initial_epoch=0,
                              stage_budget=stage_budget)
         if run.budget is not None and run.budget.stopped:

@@ -11,8 +11,14 @@ check runs in its own interpreter:
     python distributed_child.py train DISTRIBUTE FOLDER
         `pwoc3d_keras.training.train` under DISTRIBUTE: two epochs of two
         steps into FOLDER/run.
+    python distributed_child.py cli WATCHED LOG ARGUMENTS...
+        `pwoc3d ARGUMENTS` with the synthetic recipe shrunk to 64x128 frames
+        (KERAS_DISTRIBUTION_* from the environment); every file this process
+        creates, opens for writing, renames or deletes under the folder
+        WATCHED is listed in the file LOG (Python's audit events).
 """
 
+import dataclasses
 import json
 import os
 import sys
@@ -20,18 +26,23 @@ import sys
 import keras
 import numpy as np
 
-if keras.backend.backend() == "tensorflow":
+if keras.backend.backend() == "tensorflow" and sys.argv[1] != "cli":
     import tensorflow as tf
 
     (cpu,) = tf.config.list_physical_devices("CPU")
     tf.config.set_logical_device_configuration(cpu, [tf.config.LogicalDeviceConfiguration()] * 2)
 
+from pwoc3d_keras import cli  # noqa: E402
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig  # noqa: E402
 from pwoc3d_keras.training import recipes  # noqa: E402
 from pwoc3d_keras.training.distribution import make_distribution  # noqa: E402
 from pwoc3d_keras.training.losses import multiscale_loss  # noqa: E402
 from pwoc3d_keras.training.sources import recipe_sources  # noqa: E402
 from pwoc3d_keras.training.trainer import build_datasets, train  # noqa: E402
+
+
+# 128 px wide: the OpenCV baseline of the final table searches 64 disparities.
+TINY_SCENES = {"frame_size": (64, 128), "synthetic_size": (8, 4)}
 
 
 def _weights(model):
@@ -82,8 +93,44 @@ def run_train(distribute, folder):
     train(recipe, os.path.join(folder, "run"), variant="basic", staged=False, verbose=0, distribute=distribute)
 
 
+_WRITING_EVENTS = ("os.rename", "os.remove", "os.mkdir", "os.rmdir", "os.truncate", "shutil.copyfile")
+
+
+def _watch_writes(folder, log):
+    folder = os.path.abspath(folder)
+
+    def inside(path):
+        return isinstance(path, (str, bytes, os.PathLike)) and os.path.abspath(os.fsdecode(path)).startswith(folder)
+
+    def hook(event, args):
+        if event == "open":
+            path, mode, flags = args
+            writing = (isinstance(mode, str) and any(c in mode for c in "wax+")) or (
+                isinstance(flags, int) and flags & (os.O_WRONLY | os.O_RDWR | os.O_CREAT))
+            paths = [path] if writing else []
+        elif event in _WRITING_EVENTS:
+            paths = list(args[:2])
+        else:
+            return
+        for path in paths:
+            if inside(path):
+                with open(log, "a") as f:
+                    f.write(f"{event} {os.fsdecode(path)}\n")
+
+    sys.addaudithook(hook)
+
+
+def run_cli(watched, log, argv):
+    open(log, "w").close()
+    _watch_writes(watched, log)
+    recipes.RECIPES["synthetic"] = dataclasses.replace(recipes.RECIPES["synthetic"], **TINY_SCENES)
+    sys.exit(cli.main(argv))
+
+
 if __name__ == "__main__":
     if sys.argv[1] == "compare":
         compare(sys.argv[2], sys.argv[3])
-    else:
+    elif sys.argv[1] == "train":
         run_train(sys.argv[2], sys.argv[3])
+    else:
+        run_cli(sys.argv[2], sys.argv[3], sys.argv[4:])

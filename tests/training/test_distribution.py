@@ -1,24 +1,31 @@
-"""Training on several devices (issue 9): two replicas give the weights of one device; what cannot be
-distributed is refused with its reason.
+"""Training on several devices (issue 9): two replicas give the weights of one device, only the chief
+writes, a killed two-process run resumes from its backup; what cannot be distributed is refused.
 
-The two-device checks run `distributed_child.py` in fresh interpreters: the
-device count (two logical CPUs, XLA's host device count) must be set before
-the backend starts.
+The multi-device checks run `distributed_child.py` in fresh interpreters: the
+device count (two logical CPUs, XLA's host device count) and the processes
+(KERAS_DISTRIBUTION_*) must be set before the backend starts.
 """
 
 import contextlib
 import csv
 import json
 import os
+import signal
+import socket
 import subprocess
 import sys
+import time
 
+import keras
 import numpy as np
 import pytest
 
 from pwoc3d_keras.errors import PWOC3DError
-from pwoc3d_keras.training.callbacks import BEST_WEIGHTS, TRAINING_LOG
+from pwoc3d_keras.training import backup
+from pwoc3d_keras.training.callbacks import BACKUP_FOLDER, BEST_RECORD, BEST_WEIGHTS, TRAINING_LOG, TimeBudget
 from pwoc3d_keras.training.distribution import Distribution, make_distribution
+from pwoc3d_keras.training.recipes import get_recipe
+from pwoc3d_keras.training.trainer import train
 
 CHILD = os.path.join(os.path.dirname(__file__), "distributed_child.py")
 # Of each weight's largest |value|, after three SGD steps. Measured worst:
@@ -59,7 +66,7 @@ def test_the_pytorch_backend_refuses_to_distribute_rather_than_train_on_one_devi
 
 
 def test_tensorflow_multi_worker_is_refused_with_the_keras_defect_and_the_way_around_it():
-    with pytest.raises(PWOC3DError, match=r"keras-team/keras#20585\); train on the GPUs of one host"):
+    with pytest.raises(PWOC3DError, match=r"keras-team/keras#20585\); train on several hosts with the JAX backend"):
         make_distribution("multi-worker")
 
 
@@ -70,12 +77,23 @@ def test_the_global_batch_must_split_over_the_replicas():
         distribution.check_batch_size(3)
 
 
-def test_jax_over_several_processes_is_refused_rather_than_run_apart():
-    code = "from pwoc3d_keras.training.distribution import make_distribution; make_distribution('data-parallel')"
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
-                            env=_environment(KERAS_BACKEND="jax", KERAS_DISTRIBUTION_NUM_PROCESSES="2"))
-    assert result.returncode != 0
-    assert "data-parallel over 2 processes (KERAS_DISTRIBUTION_NUM_PROCESSES) is not supported yet" in result.stderr
+def test_a_time_budget_stops_every_process_when_any_process_runs_out():
+    """Here the clock has time left, but another process's has not: this one stops at the same step."""
+    model = keras.Sequential([keras.Input((2,)), keras.layers.Dense(1)])
+    model.compile(optimizer="sgd", loss="mse")
+    asked = []
+    budget = TimeBudget(3600.0, any_process=lambda flag: asked.append(flag) or True)
+    x = np.zeros((8, 2), np.float32)
+    history = model.fit(x, x[:, :1], batch_size=1, epochs=3, callbacks=[budget], verbose=0)
+    assert budget.stopped and asked == [False] and len(history.history["loss"]) == 1
+
+
+def test_a_process_that_is_not_the_chief_writes_nothing(tmp_path):
+    worker = Distribution("none", 1, contextlib.nullcontext, processes=2, is_chief=False)
+    recipe = get_recipe("synthetic", frame_size=(64, 64), synthetic_size=(2, 1), batch_size=1, steps_per_epoch=1)
+    run = tmp_path / "run"
+    train(recipe, run, variant="basic", epochs=1, verbose=0, run_eagerly=True, distribute=worker)
+    assert not run.exists()
 
 
 def _run_child(mode, distribute, backend, flags, folder):
@@ -104,3 +122,83 @@ def test_train_runs_on_two_replicas_and_validates_a_frame_on_each(tmp_path, dist
     assert [int(row["epoch"]) for row in rows] == [0, 1]
     assert all(np.isfinite(float(row["val_loss"])) for row in rows)
     assert (tmp_path / "run" / BEST_WEIGHTS).is_file()
+
+
+def _free_ports(count):
+    sockets = [socket.socket() for _ in range(count)]
+    for s in sockets:
+        s.bind(("127.0.0.1", 0))
+    ports = [s.getsockname()[1] for s in sockets]
+    for s in sockets:
+        s.close()
+    return ports
+
+
+def _start_workers(run, tmp_path, attempt, epochs=2):
+    """Two JAX processes of one data-parallel run, connected through 127.0.0.1."""
+    addresses = ",".join(f"127.0.0.1:{port}" for port in _free_ports(2))
+    workers = []
+    for index in range(2):
+        log = tmp_path / f"writes-{attempt}-{index}.txt"
+        out = open(tmp_path / f"output-{attempt}-{index}.txt", "w")
+        # A budget that never runs out, so that every step asks all processes (a collective).
+        argv = [sys.executable, CHILD, "cli", str(run), str(log), "train", "--output", str(run), "--epochs",
+                str(epochs), "--steps-per-epoch", "2", "--batch-size", "2", "--variant", "basic", "--no-staged",
+                "--time-budget", "60", "--distribute", "data-parallel"]
+        env = _environment(KERAS_BACKEND="jax", KERAS_DISTRIBUTION_JOB_ADDRESSES=addresses,
+                           KERAS_DISTRIBUTION_NUM_PROCESSES="2", KERAS_DISTRIBUTION_PROCESS_ID=str(index))
+        workers.append((subprocess.Popen(argv, env=env, stdout=out, stderr=subprocess.STDOUT), out, log))
+    return workers
+
+
+def _end(workers):
+    for process, out, _ in workers:
+        if process.poll() is None:
+            process.kill()
+        process.wait()
+        out.close()
+
+
+def _committed_epochs(run):
+    folder = run / BACKUP_FOLDER
+    if not folder.is_dir():
+        return []
+    return [g.epoch for g in backup.committed_generations(folder) if not isinstance(g, Exception)]
+
+
+def test_a_killed_two_process_run_resumes_from_the_chiefs_backup(tmp_path):
+    """Two JAX processes on 127.0.0.1: process 1 is killed after epoch 1 is backed up; a rerun ends the run."""
+    run = tmp_path / "run"
+    workers = _start_workers(run, tmp_path, attempt=1)
+    try:
+        deadline = time.monotonic() + 600
+        while not _committed_epochs(run):
+            assert time.monotonic() < deadline, (tmp_path / "output-1-0.txt").read_text()[-3000:]
+            assert all(p.poll() is None for p, _, _ in workers), (tmp_path / "output-1-0.txt").read_text()[-3000:]
+            time.sleep(0.5)
+        workers[1][0].send_signal(signal.SIGKILL)
+        # The chief waits in its next collective for the dead process: the test ends it.
+        time.sleep(2)
+    finally:
+        _end(workers)
+    assert max(_committed_epochs(run)) < 2
+
+    workers = _start_workers(run, tmp_path, attempt=2)
+    try:
+        for process, _, _ in workers:
+            process.wait(timeout=900)
+    finally:
+        _end(workers)
+    outputs = [(tmp_path / f"output-2-{index}.txt").read_text() for index in range(2)]
+    assert [p.returncode for p, _, _ in workers] == [0, 0], outputs[0][-3000:] + outputs[1][-3000:]
+
+    with open(run / TRAINING_LOG) as f:
+        assert [int(row["epoch"]) for row in csv.DictReader(f)] == [0, 1]
+    assert max(_committed_epochs(run)) == 2
+    assert (run / BEST_WEIGHTS).is_file() and (run / BEST_RECORD).is_file() and (run / "results.txt").is_file()
+    assert "Epoch 1/2" not in outputs[0], "the rerun started over instead of resuming"
+    assert "scoring the trained model" in outputs[0] and "scoring" not in outputs[1]
+    chief_writes = (tmp_path / "writes-2-0.txt").read_text().splitlines()
+    assert any(BEST_WEIGHTS in line for line in chief_writes), chief_writes[:5]
+    for attempt in (1, 2):
+        assert (tmp_path / f"writes-{attempt}-1.txt").read_text() == "", "process 1 wrote into the run's folder"
