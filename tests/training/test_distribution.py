@@ -199,6 +199,7 @@ def test_a_killed_two_process_run_resumes_from_the_chiefs_backup(tmp_path):
     assert "Epoch 1/2" not in outputs[0], "the rerun started over instead of resuming"
     assert "scoring the trained model" in outputs[0] and "scoring" not in outputs[1]
     chief_writes = (tmp_path / "writes-2-0.txt").read_text().splitlines()
-    assert any(BEST_WEIGHTS in line for line in chief_writes), chief_writes[:5]
+    # The chief's list is not empty: it committed epoch 2's backup (the audit hook sees writes).
+    assert any("epoch-0002" in line for line in chief_writes), chief_writes[:5]
     for attempt in (1, 2):
         assert (tmp_path / f"writes-{attempt}-1.txt").read_text() == "", "process 1 wrote into the run's folder"
