@@ -37,6 +37,7 @@ MEAN_PIXELS = {
 # (the dtype its convolutions compute in). Weights are float32 in all three.
 PRECISIONS = {"float32": "float32", "bfloat16": "mixed_bfloat16", "float16": "mixed_float16"}
 
-# `--distribute`: one device, TensorFlow's MirroredStrategy (one host) or
-# MultiWorkerMirroredStrategy (several), Keras' DataParallel (JAX).
+# `--distribute`: one device, TensorFlow's MirroredStrategy (one host),
+# TensorFlow's several hosts (refused, see training/distribution.py), Keras'
+# DataParallel (JAX, one host or several).
 DISTRIBUTIONS = ("none", "mirrored", "multi-worker", "data-parallel")

@@ -105,18 +105,20 @@ class RunState(keras.callbacks.Callback):
         self.monitor = monitor
         self.is_chief = is_chief
         self.generation = None
-        self._worker_record = None
+        self._best = None
 
     def on_train_begin(self, logs=None):
         self.generation = self._restore()
         if self.generation is None:
             return
         self.model._initial_epoch = self.generation.epoch
-        if not self.is_chief:
-            return
         if "log" not in self.generation.record:
             self._adopt_keras_backup()
-        self._publish(best_changed=True)
+        # Every process keeps the best so far, so that all of them write the
+        # best weights at the same epochs.
+        self._best = self.generation.record["best"]
+        if self.is_chief:
+            self._publish(best_changed=True)
 
     def _restore(self):
         problems = []
@@ -161,16 +163,13 @@ class RunState(keras.callbacks.Callback):
         if self.monitor not in logs:
             raise KeyError(f"RunState monitors {self.monitor!r}, which the epoch's logs lack; they hold {sorted(logs)}")
         value = float(logs[self.monitor])
-        before = self._last_record()
-        best = before.get("best")
-        improved = value < (best["value"] if best is not None else math.inf)
+        improved = value < (self._best["value"] if self._best is not None else math.inf)
         if improved:
-            best = {"epoch": epoch + 1, "monitor": self.monitor, "value": value}
+            self._best = {"epoch": epoch + 1, "monitor": self.monitor, "value": value}
         writers = {"state": lambda path: write_weights(self.model, path)}
         if improved:
             writers["best"] = lambda path: save_network_weights(self.model, path)
         if not self.is_chief:
-            self._worker_record = {"log": [], "best": best}
             with tempfile.TemporaryDirectory(prefix="pwoc3d-worker-") as scratch:
                 for role, write in writers.items():
                     write(os.path.join(scratch, f"{role}.weights.h5"))
@@ -179,19 +178,12 @@ class RunState(keras.callbacks.Callback):
         if not improved and self.generation is not None and "best" in self.generation.files:
             name = self.generation.files["best"]
             kept = {"files": {"best": name}, "sha256": {name: self.generation.record["sha256"][name]}}
+        log = self.generation.record["log"] if self.generation is not None else []
         row = {"epoch": epoch, **{key: float(value) for key, value in logs.items()}}
         self.generation = backup.commit_generation(
-            self.backup_dir, epoch + 1, writers, {**kept, "log": before["log"] + [row], "best": best}
+            self.backup_dir, epoch + 1, writers, {**kept, "log": log + [row], "best": self._best}
         )
         self._publish(best_changed=improved)
-
-    def _last_record(self):
-        """The log and best so far: this process's own, else the generation it resumed from."""
-        if self._worker_record is not None:
-            return self._worker_record
-        if self.generation is not None:
-            return self.generation.record
-        return {"log": [], "best": None}
 
     def _publish(self, best_changed):
         """Rewrite the training log, and the best weights if `best_changed`, from the current generation."""

@@ -291,10 +291,10 @@ def train(
         distribution=distribution,
     )
     with distribution.scope():
-        return _train_stages(run, output_dir, variant, staged, weights, time_budget, dtype_policy)
+        return _train_stages(run, output_dir, variant, staged, weights, dtype_policy)
 
 
-def _train_stages(run, output_dir, variant, staged, weights, time_budget, dtype_policy):
+def _train_stages(run, output_dir, variant, staged, weights, dtype_policy):
     recipe = run.recipe
     first_epoch = 0
     model = build_model("fpn" if staged else variant, recipe.mean_pixel, weights, dtype_policy)
@@ -303,8 +303,8 @@ def _train_stages(run, output_dir, variant, staged, weights, time_budget, dtype_
         # The first stage's own deadline keeps time for the second, so a slow
         # machine still ends with the occlusion-aware model.
         stage_budget = None
-        if time_budget is not None and recipe.stage_one_time_share is not None:
-            stage_budget = TimeBudget(time_budget * recipe.stage_one_time_share, run.distribution.any_process)
+        if run.budget is not None and recipe.stage_one_time_share is not None:
+            stage_budget = TimeBudget(run.budget.seconds * recipe.stage_one_time_share, run.distribution.any_process)
         history = _fit_stage(model, run, os.path.join(output_dir, STAGE_ONE_FOLDER), first_epoch, initial_epoch=0,
                              stage_budget=stage_budget)
         if run.budget is not None and run.budget.stopped:

@@ -66,6 +66,7 @@ def compare(distribute, folder):
     trained = {}
     for key, name in (("one", "none"), ("many", distribute)):
         distribution = make_distribution(name)
+        replicas = distribution.replicas
         with distribution.scope():
             model = PWOC3D(PWOC3DConfig(variant="basic"))
             model.set_weights(list(start.values()))
@@ -75,7 +76,6 @@ def compare(distribute, folder):
                                         distribution.replicas)
             model.fit(batches, epochs=1, steps_per_epoch=3, verbose=0)
         trained[key] = _weights(model)
-        trained[key + "_replicas"] = distribution.replicas
     one, many = trained["one"], trained["many"]
 
     def relative(a, b):
@@ -84,7 +84,7 @@ def compare(distribute, folder):
 
     with open(os.path.join(folder, "compare.json"), "w") as f:
         json.dump({"difference": relative(one, many), "moved": relative(one, start),
-                   "replicas": trained["many_replicas"]}, f)
+                   "replicas": replicas}, f)
 
 
 def run_train(distribute, folder):
