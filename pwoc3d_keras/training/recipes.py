@@ -53,6 +53,9 @@ class TrainingRecipe:
         pretrained: the recipe whose weights this recipe starts from, or None.
         frame_size: synthetic only: (height, width) of the rendered scenes.
         synthetic_size: synthetic only: (train samples, validation samples).
+        synthetic_train_scenes: synthetic only: `SceneOptions` fields of the
+            training scenes as (name, value) pairs; the held-out split keeps
+            the defaults, so every recipe scores the same scenes.
         time_budget_minutes: default wall-clock budget, or None for the full recipe.
             A recipe with one is sized to it: `for_minutes` stretches its epochs
             to another budget.
@@ -81,6 +84,7 @@ class TrainingRecipe:
     pretrained: str | None = None
     frame_size: tuple | None = None
     synthetic_size: tuple | None = None
+    synthetic_train_scenes: tuple = ()
     time_budget_minutes: float | None = None
     loss_weights: tuple | None = None
     schedule: str = "piecewise"
@@ -236,7 +240,10 @@ RECIPES = {
     # step, the staged start (fpn for 10 of the 12 epochs but at most 70 % of
     # the budget, so that the full stage always runs), AdamW with a warm-up
     # and a cosine decay, and clipping (docs/training.md has the
-    # measurements behind each choice). No photometric augmentation and no
+    # measurements behind each choice). The training scenes hold more objects
+    # and a wider range of texture contrast than the held-out ones: with the
+    # held-out distribution the flow did not start to match within the
+    # budget. No photometric augmentation and no
     # temporal flip: on these low-contrast textures the authors' augmentation
     # (contrast down to 0.2x, noise up to 0.04) kept a 1000-step run at the
     # mean estimate, where the same run without it learned to match.
@@ -259,6 +266,7 @@ RECIPES = {
         validation_regions=("all", "bg", "fg"),
         frame_size=(128, 256),
         synthetic_size=(100_000, 16),
+        synthetic_train_scenes=(("num_objects", (4, 10)), ("texture_contrast", (0.12, 0.3))),
         time_budget_minutes=8.5,
         schedule="warmup_cosine",
         optimizer="adamw",

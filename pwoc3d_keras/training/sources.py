@@ -11,7 +11,8 @@ SYNTHETIC_VALIDATION_SEED = 1_000_000
 EVALUATION_DATASETS = ("kitti", "flyingthings3d", "spring", "synthetic")
 
 
-def dataset_split(dataset, split, data_root=None, ground_truth="occ", synthetic_shape=None, seed=0):
+def dataset_split(dataset, split, data_root=None, ground_truth="occ", synthetic_shape=None, seed=0,
+                  scene_options=None):
     """The sequence of one split of `dataset`.
 
     Args:
@@ -25,6 +26,8 @@ def dataset_split(dataset, split, data_root=None, ground_truth="occ", synthetic_
             default the held-out set of the "synthetic" recipe (its validation
             size and frame size), which `pwoc3d evaluate` scores.
         seed: synthetic training scenes' seed.
+        scene_options: synthetic training scenes only, a dict of `SceneOptions`
+            fields; the held-out split always uses the defaults.
 
     Raises:
         PWOC3DError: an unknown dataset or split, a missing `data_root`, or a
@@ -38,12 +41,14 @@ def dataset_split(dataset, split, data_root=None, ground_truth="occ", synthetic_
             raise PWOC3DError(f"unknown synthetic split {split!r}; expected 'train' or 'val'")
         if split == "train" and seed == SYNTHETIC_VALIDATION_SEED:
             raise PWOC3DError(f"seed {seed} is the held-out synthetic scenes' seed; choose another")
+        if split == "val" and scene_options:
+            raise PWOC3DError(f"the held-out synthetic scenes keep the default scene options; got {scene_options}")
         if synthetic_shape is None:
             recipe = RECIPES["synthetic"]
             synthetic_shape = (recipe.synthetic_size[1], *recipe.frame_size)
         num_samples, height, width = synthetic_shape
         split_seed = SYNTHETIC_VALIDATION_SEED if split == "val" else seed
-        return SyntheticScenes(num_samples, height, width, seed=split_seed)
+        return SyntheticScenes(num_samples, height, width, seed=split_seed, **(scene_options or {}))
     if dataset not in EVALUATION_DATASETS:
         raise PWOC3DError(f"unknown dataset {dataset!r}; choose one of {EVALUATION_DATASETS}")
     if data_root is None:
@@ -74,7 +79,8 @@ def recipe_sources(recipe, data_root=None, seed=0):
     if recipe.dataset == "synthetic":
         num_train, num_val = recipe.synthetic_size
         height, width = recipe.frame_size
-        train = dataset_split("synthetic", "train", synthetic_shape=(num_train, height, width), seed=seed)
+        train = dataset_split("synthetic", "train", synthetic_shape=(num_train, height, width), seed=seed,
+                              scene_options=dict(recipe.synthetic_train_scenes))
         val = dataset_split("synthetic", "val", synthetic_shape=(num_val, height, width))
         return train, val
     return (

@@ -153,6 +153,32 @@ def test_samples_depend_only_on_seed_and_index():
     assert not np.array_equal(first["left_t0"], other_seed["left_t0"])
 
 
+def _tile_contrasts(scene):
+    """Per surface, the standard deviation of its texture tile's colours (the drawn contrast, before clipping)."""
+    return np.array([surface.texture.tile.std(axis=(0, 1)).mean() for surface in scene.surfaces])
+
+
+def test_a_contrast_range_gives_each_surface_its_own_contrast():
+    contrasts = np.concatenate(
+        [_tile_contrasts(SyntheticScenes(4, 64, 96, seed=5, texture_contrast=(0.05, 0.3)).scene(i)) for i in range(4)]
+    )
+    # Clipping to [0, 1] trims the widest tiles a little, hence the margin.
+    assert contrasts.min() > 0.04 and contrasts.max() < 0.31
+    assert contrasts.max() - contrasts.min() > 0.1
+    fixed = _tile_contrasts(SyntheticScenes(1, 64, 96, seed=5, texture_contrast=0.2).scene(0))
+    np.testing.assert_allclose(fixed, 0.2, atol=0.02)
+
+
+def test_a_fixed_contrast_draws_nothing_so_the_scenes_stay_as_they_were():
+    default, fixed = SyntheticScenes(1, 64, 96, seed=5).scene(0), SyntheticScenes(
+        1, 64, 96, seed=5, texture_contrast=0.2).scene(0)
+    assert len(default.surfaces) == len(fixed.surfaces)
+    for a, b in zip(default.surfaces, fixed.surfaces):
+        np.testing.assert_array_equal(a.origin, b.origin)
+        assert a.texture.texel_size == b.texture.texel_size
+    np.testing.assert_array_equal(default.illumination, fixed.illumination)
+
+
 @pytest.mark.parametrize("height, width", [(64, 96), (130, 250)])
 def test_any_image_size_works(height, width):
     dataset = SyntheticScenes(1, height, width, seed=3)

@@ -50,7 +50,9 @@ class SceneOptions:
     illumination_change: float = 1.0  # 0 = none; 1 = gain 1 +- 0.05 and bias +- 0.02 per frame
     texel_size: tuple = (1.0, 2.0)  # pixels per texture sample, seen frontally at the surface's depth
     texture_falloff: tuple = (0.5, 1.5)  # exponent b of the noise's amplitude spectrum 1 / frequency^b
-    texture_contrast: float = 0.12  # standard deviation of each colour channel
+    # Standard deviation of each colour channel: a number, or a (low, high)
+    # range from which each surface draws its own.
+    texture_contrast: float | tuple = 0.12
     texture_tile: int = 128  # texture samples per side of the periodic tile
 
 
@@ -155,13 +157,17 @@ def random_texture(rng, camera, depth, options):
 
     A texel of s pixels at depth Z measures s Z / f scene units.
     """
+    contrast = options.texture_contrast
+    # A fixed contrast draws nothing, so scenes drawn with one stay as they were.
+    if not np.isscalar(contrast):
+        contrast = rng.uniform(*contrast)
     texel_size = rng.uniform(*options.texel_size) * depth / camera.focal
     noise = periodic_noise(rng, options.texture_tile, rng.uniform(*options.texture_falloff))
     # Mixing three independent fields with unit-norm columns keeps unit
     # variance per channel while correlating the channels, as natural colours are.
     mix = rng.normal(size=(3, 3))
     mix /= np.linalg.norm(mix, axis=0)
-    tile = rng.uniform(0.3, 0.7, size=3) + options.texture_contrast * (noise @ mix)
+    tile = rng.uniform(0.3, 0.7, size=3) + contrast * (noise @ mix)
     return NoiseTexture(np.clip(tile, 0.0, 1.0).astype(np.float32), texel_size)
 
 
