@@ -240,10 +240,10 @@ RECIPES = {
     # step, the staged start (fpn for 10 of the 12 epochs but at most 70 % of
     # the budget, so that the full stage always runs), AdamW with a warm-up
     # and a cosine decay, and clipping (docs/training.md has the
-    # measurements behind each choice). The training scenes hold more objects
-    # and a wider range of texture contrast than the held-out ones: with the
-    # held-out distribution the flow did not start to match within the
-    # budget. No photometric augmentation and no
+    # measurements behind each choice). The training scenes hold more
+    # objects, larger sideways motions and a wider range of texture contrast
+    # than the held-out ones: with the held-out options the flow did not
+    # start to match within the budget. No photometric augmentation and no
     # temporal flip: on these low-contrast textures the authors' augmentation
     # (contrast down to 0.2x, noise up to 0.04) kept a 1000-step run at the
     # mean estimate, where the same run without it learned to match.
@@ -266,7 +266,9 @@ RECIPES = {
         validation_regions=("all", "bg", "fg"),
         frame_size=(128, 256),
         synthetic_size=(100_000, 16),
-        synthetic_train_scenes=(("num_objects", (4, 10)), ("texture_contrast", (0.12, 0.3))),
+        synthetic_train_scenes=(
+            ("num_objects", (6, 14)), ("object_shift", 0.04), ("texture_contrast", (0.12, 0.35)),
+        ),
         time_budget_minutes=8.5,
         schedule="warmup_cosine",
         optimizer="adamw",
