@@ -2,6 +2,7 @@
 
 import pytest
 
+from pwoc3d_keras.data.synthetic.scene import SceneOptions
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.training.recipes import RECIPES
 from pwoc3d_keras.training.scoring import ZERO_ROW, score
@@ -19,8 +20,7 @@ def test_the_synthetic_recipe_trains_on_its_own_scene_options_and_scores_the_def
     assert options, "the synthetic recipe widens its training scenes"
     for name, value in options.items():
         assert getattr(train.options, name) == value
-    assert val.options == dataset_split("synthetic", "val").options
-    assert val.options.num_objects == (3, 8) and val.options.texture_contrast == 0.12
+    assert val.options == SceneOptions()
 
 
 def test_the_held_out_split_refuses_scene_options():
