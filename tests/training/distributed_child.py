@@ -59,9 +59,14 @@ def compare(distribute, folder):
     # that run's shuffled order. SGD, not the recipe's Adam: Adam divides each
     # gradient by its own size, so a weight whose gradient is at rounding level
     # moves by +-lr on either run and a bound on the weights tests nothing.
+    # A fixed initialisation and a rate of 0.01: at 0.05 some random
+    # initialisations came close to diverging within the three steps (one
+    # went to NaN), which amplified the two runs' rounding differences past
+    # the bound; seeded at 0.01 they stay near 1e-6 for seeds 0 and 1.
     recipe = recipes.get_recipe("synthetic", frame_size=(64, 64), synthetic_size=(2, 2), batch_size=2,
                                 crop_size=None, augment=False, vertical_flip=False, temporal_flip=False)
     train_source, val_source = recipe_sources(recipe, None, seed=0)
+    keras.utils.set_random_seed(0)
     start = _weights(PWOC3D(PWOC3DConfig(variant="basic")))
     trained = {}
     for key, name in (("one", "none"), ("many", distribute)):
@@ -71,7 +76,7 @@ def compare(distribute, folder):
             model = PWOC3D(PWOC3DConfig(variant="basic"))
             model.set_weights(list(start.values()))
             losses, loss_weights = multiscale_loss(recipe.loss, recipe.loss_weights)
-            model.compile(optimizer=keras.optimizers.SGD(0.05), loss=losses, loss_weights=loss_weights)
+            model.compile(optimizer=keras.optimizers.SGD(0.01), loss=losses, loss_weights=loss_weights)
             batches, _ = build_datasets(recipe, train_source, val_source, list(model.output), 0,
                                         distribution.replicas)
             model.fit(batches, epochs=1, steps_per_epoch=3, verbose=0)
