@@ -237,10 +237,12 @@ RECIPES = {
     ),
     # The default, sized to 10 minutes of wall time on two CPU cores (8.5 of
     # them training; the rest starts up, scores and draws): fresh scenes every
-    # step, the staged start (fpn for 10 of the 12 epochs but at most 70 % of
-    # the budget, so that the full stage always runs), AdamW with a warm-up
-    # and a cosine decay, and clipping (docs/training.md has the
-    # measurements behind each choice). The training scenes hold more
+    # step, one scene a step (a step of batch 1 costs 0.55 of one of batch 2
+    # here, and in the same minutes twice the steps learned more than half
+    # as many of batch 2), the staged start (fpn for 10 of the 12 epochs but
+    # at most 70 % of the budget, so that the full stage always runs), AdamW
+    # with a warm-up and a cosine decay, and clipping (docs/training.md has
+    # the measurements behind each choice). The training scenes hold more
     # objects, larger sideways motions and a wider range of texture contrast
     # than the held-out ones: with the held-out options the flow did not
     # start to match within the budget. No photometric augmentation and no
@@ -252,10 +254,10 @@ RECIPES = {
         dataset="synthetic",
         train_split="train",
         val_split="val",
-        batch_size=2,
+        batch_size=1,
         crop_size=None,
         epochs=12,
-        steps_per_epoch=50,
+        steps_per_epoch=100,
         learning_rates=(1e-3, 1e-5),
         boundary_epochs=(1,),
         loss="authors",
