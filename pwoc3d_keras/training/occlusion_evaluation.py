@@ -14,9 +14,15 @@ the synthetic scenes, each mask is scored as a detector of occlusion:
               with "score >= t" predicting occluded.
 
 Pixels are pooled over all frames. Scores are counted in `SCORE_BINS` equal
-bins of [0, 1], so ties are those within one bin (1e-3 wide) and the
-thresholds are the bin edges: exact for scores on the bin grid, otherwise
-within about one bin's share of the pixels.
+bins of their log-odds log(score / (1 - score)) over [-LOG_ODDS_LIMIT,
+LOG_ODDS_LIMIT] (`score_bins`), so ties are those within one bin and the
+thresholds are the bin edges: exact for scores on the bin grid
+(`bin_centres`), otherwise within about one bin's share of the pixels. Bins of
+the log-odds rather than of the score: a trained network's masks sit within
+1e-3 of 1 on almost every pixel (visibility 0.9996 where occluded against
+0.9999 where not), which equal bins of [0, 1] would all count as one tie
+(AUC 0.5) although they rank the pixels well. The limit, 17, is about the
+log-odds of float32's smallest step below 1.
 """
 
 import math
@@ -27,11 +33,27 @@ import numpy as np
 from pwoc3d_keras.contract import OCCLUSION_VIEWS
 from pwoc3d_keras.training.evaluation import text_table
 
-SCORE_BINS = 1000
+SCORE_BINS = 4096
+LOG_ODDS_LIMIT = 17.0
+
+
+def score_bins(scores):
+    """The bin of each score in [0, 1]: equal bins of its log-odds, clipped to +-LOG_ODDS_LIMIT."""
+    scores = np.asarray(scores, np.float64)
+    with np.errstate(divide="ignore"):
+        log_odds = np.log(scores) - np.log1p(-scores)
+    position = (np.clip(log_odds, -LOG_ODDS_LIMIT, LOG_ODDS_LIMIT) + LOG_ODDS_LIMIT) / (2 * LOG_ODDS_LIMIT)
+    return np.clip((position * SCORE_BINS).astype(np.int64), 0, SCORE_BINS - 1)
+
+
+def bin_centres():
+    """The score at the centre of each bin, (SCORE_BINS,): where the binned figures are exact."""
+    log_odds = (np.arange(SCORE_BINS) + 0.5) / SCORE_BINS * 2 * LOG_ODDS_LIMIT - LOG_ODDS_LIMIT
+    return 1.0 / (1.0 + np.exp(-log_odds))
 
 
 def _histograms(scores, occluded):
-    bins = np.clip((scores * SCORE_BINS).astype(np.int64), 0, SCORE_BINS - 1)
+    bins = score_bins(scores)
     positives = np.bincount(bins[occluded], minlength=SCORE_BINS)
     negatives = np.bincount(bins[~occluded], minlength=SCORE_BINS)
     return positives, negatives

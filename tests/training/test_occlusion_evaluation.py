@@ -3,9 +3,10 @@ import pytest
 
 from pwoc3d_keras.contract import OCCLUSION_VIEWS
 from pwoc3d_keras.training.occlusion_evaluation import (
-    SCORE_BINS,
     OcclusionEvaluator,
+    bin_centres,
     format_occlusion_table,
+    score_bins,
 )
 
 
@@ -27,16 +28,16 @@ def brute_force_f1(scores, occluded):
     return best
 
 
-def on_bin_grid(values):
-    """Values at bin centres, where the binned figures are exact."""
-    return (np.floor(values * SCORE_BINS) + 0.5) / SCORE_BINS
+def on_bin_grid(scores):
+    """Scores moved to their bin's centre, where the binned figures are exact."""
+    return bin_centres()[score_bins(scores)]
 
 
 def random_frame(rng, height=12, width=16):
     visibility = (rng.random((height, width, 3)) > 0.3).astype(np.float32)
     # Informative but imperfect masks: visible pixels lean towards 1.
     soft = np.clip(0.35 * visibility + 0.65 * rng.random((height, width, 3)), 0, 1)
-    return visibility, on_bin_grid(soft).astype(np.float32)
+    return visibility, (1.0 - on_bin_grid(1.0 - soft)).astype(np.float32)
 
 
 def test_auc_and_f1_match_brute_force_pooled_over_frames():
@@ -49,7 +50,7 @@ def test_auc_and_f1_match_brute_force_pooled_over_frames():
     for index, view in enumerate(OCCLUSION_VIEWS):
         scores = np.concatenate([(1.0 - soft[..., index]).ravel() for _, soft in frames])
         occluded = np.concatenate([(visibility[..., index] <= 0.5).ravel() for visibility, _ in frames])
-        scores = on_bin_grid(np.clip(scores, 0, 1 - 1e-9))
+        scores = on_bin_grid(scores)
         assert results[f"occlusion_auc_{view}"] == pytest.approx(brute_force_auc(scores, occluded), abs=1e-9)
         assert results[f"occlusion_f1_{view}"] == pytest.approx(brute_force_f1(scores, occluded), abs=1e-9)
         assert 0.6 < results[f"occlusion_auc_{view}"] < 0.95
@@ -70,6 +71,31 @@ def test_perfect_inverted_and_constant_masks():
     occluded_share = np.mean(visibility[..., 1] <= 0.5)
     # A constant mask's best F1 predicts every pixel occluded.
     assert results["occlusion_f1_left_t1"] == pytest.approx(2 * occluded_share / (occluded_share + 1))
+
+
+def test_masks_saturated_near_one_keep_their_ranking():
+    """A trained network's masks: visibility within 1e-3 of 1 everywhere, a little lower where occluded."""
+    rng = np.random.default_rng(2)
+    visibility = (rng.random((16, 16, 3)) > 0.2).astype(np.float32)
+    occluded_score = rng.uniform(2e-4, 5e-4, visibility.shape)
+    visible_score = rng.uniform(1e-6, 1e-4, visibility.shape)
+    soft = (1.0 - np.where(visibility > 0.5, visible_score, occluded_score)).astype(np.float32)
+    evaluator = OcclusionEvaluator()
+    evaluator.update(visibility, soft)
+    scores = (1.0 - soft[..., 0]).ravel().astype(np.float64)
+    occluded = (visibility[..., 0] <= 0.5).ravel()
+    assert brute_force_auc(scores, occluded) == 1.0
+    # Equal bins of [0, 1] counted all of these as one tie, an AUC of 0.5.
+    assert evaluator.results()["occlusion_auc_right_t0"] > 0.999
+
+
+def test_the_bins_follow_the_score_and_cover_its_whole_range():
+    scores = np.array([0.0, 1e-9, 1e-6, 1e-3, 0.25, 0.5, 0.75, 1 - 1e-3, 1.0])
+    bins = score_bins(scores)
+    assert np.all(np.diff(bins) >= 0) and bins[0] == 0 and bins[-1] == len(bin_centres()) - 1
+    assert np.all(np.diff(bins[2:-1]) > 0)
+    centres = bin_centres()
+    assert np.all(np.diff(centres) > 0) and np.all(score_bins(centres) == np.arange(len(centres)))
 
 
 def test_low_resolution_masks_are_resized_to_the_ground_truth():
