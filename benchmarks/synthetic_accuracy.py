@@ -26,8 +26,8 @@ from machine import describe
 VARIANT_ROWS = {"basic": "basic", "fpn": "+FPN", "full": "+FPN +Occ"}
 
 
-def _steps_trained(run_folder):
-    """Optimizer steps recorded in the run's training logs (both stages of a staged run)."""
+def _epochs_trained(run_folder):
+    """Epochs recorded in the run's training logs (both stages of a staged run)."""
     from pwoc3d_keras.training.callbacks import TRAINING_LOG
     from pwoc3d_keras.training.trainer import STAGE_ONE_FOLDER
 
@@ -78,7 +78,7 @@ def main():
             ours = results[MODEL_ROW]
             print(format_table({MODEL_ROW: ours, OPENCV_ROW: references[OPENCV_ROW], ZERO_ROW: references[ZERO_ROW]}))
             print(format_occlusion_table(results))
-            summary.append([VARIANT_ROWS[variant], f"{minutes:g}", str(_steps_trained(folder)),
+            summary.append([VARIANT_ROWS[variant], f"{minutes:g}", str(_epochs_trained(folder)),
                             *(f"{ours[key]:.2f}" for key in ("outliers_sf", "epe_sf", "outliers_d1_fg",
                                                              "outliers_sf_fg")),
                             *(f"{ours[f'occlusion_auc_{view}']:.3f}" if f"occlusion_auc_{view}" in ours else "n/a"
