@@ -60,9 +60,12 @@ def main():
     from pwoc3d_keras.training.recipes import get_recipe
     from pwoc3d_keras.training.scoring import MODEL_ROW, ZERO_ROW, score
     from pwoc3d_keras.training.sources import recipe_sources
+    from pwoc3d_keras.training.threads import set_intra_op_threads
     from pwoc3d_keras.training.trainer import train
 
     recipe = get_recipe("synthetic")
+    # Before the baseline's scoring starts TensorFlow, which fixes its threads.
+    set_intra_op_threads(recipe.intra_op_threads)
     _, val_source = recipe_sources(recipe)
     references = score(None, val_source, methods={OPENCV_ROW: opencv_scene_flow}, verbose=0)
     summary = [["variant", "minutes", "epochs", "SF %", "EPE SF", "D1-fg %", "SF-fg %",

@@ -63,6 +63,9 @@ class TrainingRecipe:
         stage_one_epochs: epochs of a staged start's first ("fpn") stage; None for half.
         stage_one_time_share: with a time budget, the share of it after which the
             first stage ends even if its epochs are not done; None for no limit.
+        intra_op_threads: TensorFlow only: the threads one CPU operation may use
+            (`threads.set_intra_op_threads`, applied by `trainer.train`), or None
+            for TensorFlow's default of every core.
     """
 
     name: str
@@ -94,6 +97,7 @@ class TrainingRecipe:
     staged: bool = False
     stage_one_epochs: int | None = None
     stage_one_time_share: float | None = None
+    intra_op_threads: int | None = None
 
     def __post_init__(self):
         if self.dataset not in DATASETS:
@@ -136,6 +140,8 @@ class TrainingRecipe:
             raise PWOC3DError(
                 f"recipe {self.name!r}: stage_one_time_share must be in (0, 1), got {self.stage_one_time_share}"
             )
+        if self.intra_op_threads is not None and self.intra_op_threads < 1:
+            raise PWOC3DError(f"recipe {self.name!r}: intra_op_threads must be >= 1 or None, got {self.intra_op_threads}")
         if self.stage_one_epochs is not None and not 1 <= self.stage_one_epochs < self.epochs:
             raise PWOC3DError(
                 f"recipe {self.name!r}: stage_one_epochs must be in [1, {self.epochs}), got {self.stage_one_epochs}"
@@ -248,7 +254,9 @@ RECIPES = {
     # start to match within the budget. No photometric augmentation and no
     # temporal flip: on these low-contrast textures the authors' augmentation
     # (contrast down to 0.2x, noise up to 0.04) kept a 1000-step run at the
-    # mean estimate, where the same run without it learned to match.
+    # mean estimate, where the same run without it learned to match. One
+    # thread per TensorFlow operation: at this size an operation is too small
+    # to split over the cores, and a step runs a third faster (threads.py).
     "synthetic": TrainingRecipe(
         name="synthetic",
         dataset="synthetic",
@@ -279,6 +287,7 @@ RECIPES = {
         staged=True,
         stage_one_epochs=10,
         stage_one_time_share=0.7,
+        intra_op_threads=1,
     ),
 }
 

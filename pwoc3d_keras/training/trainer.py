@@ -40,6 +40,7 @@ from pwoc3d_keras.training.pipeline import make_dataset
 from pwoc3d_keras.training.recipes import FINE_TUNING_LOSS, TrainingRecipe, get_recipe
 from pwoc3d_keras.training.sources import recipe_sources
 from pwoc3d_keras.training.staging import copy_shared_weights
+from pwoc3d_keras.training.threads import set_intra_op_threads
 
 STAGE_ONE_FOLDER = "stage_fpn"
 # A loaded network's mean pixel is its training set's; a recipe subtracts its own.
@@ -274,6 +275,7 @@ def train(
     distribution = distribute if isinstance(distribute, Distribution) else make_distribution(distribute)
     overrides = {"epochs": epochs, "steps_per_epoch": steps_per_epoch, "batch_size": batch_size, "loss": loss}
     recipe, staged = _run_recipe(recipe, overrides, variant, staged, weights, time_budget)
+    set_intra_op_threads(recipe.intra_op_threads)
     distribution.check_batch_size(recipe.batch_size)
     check_output_folder(output_dir, "training output")
     train_source, val_source = recipe_sources(recipe, data_root, seed)
