@@ -58,6 +58,7 @@ def test_overrides_replace_fields_and_keep_the_original():
         ("kitti", {"loss": "l1"}, "unknown loss 'l1'"),
         ("kitti", {"learning_rates": (1e-4,)}, "1 learning rates need 0 boundary epochs"),
         ("kitti", {"batch_size": 0}, "batch_size must be >= 1"),
+        ("synthetic", {"intra_op_threads": 0}, "intra_op_threads must be >= 1 or None, got 0"),
     ],
 )
 def test_bad_recipes_are_named(name, overrides, message):
