@@ -141,7 +141,9 @@ class TrainingRecipe:
                 f"recipe {self.name!r}: stage_one_time_share must be in (0, 1), got {self.stage_one_time_share}"
             )
         if self.intra_op_threads is not None and self.intra_op_threads < 1:
-            raise PWOC3DError(f"recipe {self.name!r}: intra_op_threads must be >= 1 or None, got {self.intra_op_threads}")
+            raise PWOC3DError(
+                f"recipe {self.name!r}: intra_op_threads must be >= 1 or None, got {self.intra_op_threads}"
+            )
         if self.stage_one_epochs is not None and not 1 <= self.stage_one_epochs < self.epochs:
             raise PWOC3DError(
                 f"recipe {self.name!r}: stage_one_epochs must be in [1, {self.epochs}), got {self.stage_one_epochs}"

@@ -9,7 +9,7 @@ to pay for its hand-offs; with one thread per operation the cores instead run
 independent operations at once (the four feature towers, a level's warps and
 cost volumes). Measured on a 2-core Xeon (TensorFlow, float32, fpn variant,
 `train_on_batch`): 0.388 s a step by default, 0.261 s with one intra-op
-thread, 0.555 s with one intra-op and one inter-op thread. Larger frames
+thread, 0.564 s with one intra-op and one inter-op thread. Larger frames
 (the authors' 512x960 crops) have operations large enough to split, so only
 the synthetic recipe sets it (`TrainingRecipe.intra_op_threads`).
 """

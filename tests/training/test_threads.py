@@ -1,4 +1,4 @@
-"""The synthetic recipe's one thread per TensorFlow operation: set by `train`, refused with a warning once TensorFlow runs."""
+"""One thread per TensorFlow operation for the synthetic recipe: set by `train`; once TensorFlow runs, a warning."""
 
 import os
 import subprocess
