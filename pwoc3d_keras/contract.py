@@ -62,6 +62,9 @@ SAMPLE_SHAPES = {
 }
 # Every key a sample may carry, in this order.
 SAMPLE_KEYS = tuple(SAMPLE_SHAPES)
+# What a training batch is made of (the images, the forward target and the
+# foreground of the bg/fg metrics); a temporal flip also reads BACKWARD_KEYS.
+TRAINING_KEYS = IMAGE_KEYS + FORWARD_KEYS + (GT_OBJECT_MAP,)
 
 # Prediction keys: the model's outputs.
 # PRED_SCENE_FLOW: (batch, height, width, 4) u, v, d0, d1 in pixels at input size.

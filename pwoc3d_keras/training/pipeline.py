@@ -23,6 +23,7 @@ from pwoc3d_keras.contract import (
     MULTISCALE_KEYS,
     PRED_SCENE_FLOW,
     SAMPLE_SHAPES,
+    TRAINING_KEYS,
     check_sample_keys,
     pack_target,
 )
@@ -31,8 +32,6 @@ from pwoc3d_keras.training.augmentation import augment_sample, random_crop
 # The recipe's flip probability (FlyingThings3D) when a flip is switched on.
 FLIP_PROBABILITY = 0.5
 
-# The keys a batch keeps: those the model format reads.
-_FORMAT_KEYS = IMAGE_KEYS + (GT_SCENE_FLOW, GT_VALID, GT_OBJECT_MAP)
 
 
 def _loader(source, keys, cache):
@@ -147,7 +146,7 @@ def make_dataset(
             sample = random_crop(sample, crop_size, crop_seed)
         if randomised:
             sample = augment_sample(sample, augment_seed, augment, vertical_probability, temporal_probability)
-        return {key: value for key, value in sample.items() if key in _FORMAT_KEYS}
+        return {key: value for key, value in sample.items() if key in TRAINING_KEYS}
 
     dataset = elements.map(load_and_prepare, num_parallel_calls=num_parallel_calls, deterministic=True)
     dataset = dataset.batch(batch_size, drop_remainder=repeat if drop_remainder is None else drop_remainder)

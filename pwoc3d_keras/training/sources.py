@@ -2,6 +2,7 @@
 
 import os
 
+from pwoc3d_keras.contract import BACKWARD_KEYS, TRAINING_KEYS
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.training.recipes import RECIPES
 
@@ -12,7 +13,7 @@ EVALUATION_DATASETS = ("kitti", "flyingthings3d", "spring", "synthetic")
 
 
 def dataset_split(dataset, split, data_root=None, ground_truth="occ", synthetic_shape=None, seed=0,
-                  scene_options=None):
+                  scene_options=None, sample_keys=None):
     """The sequence of one split of `dataset`.
 
     Args:
@@ -28,6 +29,8 @@ def dataset_split(dataset, split, data_root=None, ground_truth="occ", synthetic_
         seed: synthetic training scenes' seed.
         scene_options: synthetic training scenes only, a dict of `SceneOptions`
             fields; the held-out split always uses the defaults.
+        sample_keys: synthetic only, the keys a sample holds (`SyntheticScenes`);
+            None for all.
 
     Raises:
         PWOC3DError: an unknown dataset or split, a missing `data_root`, or a
@@ -48,7 +51,8 @@ def dataset_split(dataset, split, data_root=None, ground_truth="occ", synthetic_
             synthetic_shape = (recipe.synthetic_size[1], *recipe.frame_size)
         num_samples, height, width = synthetic_shape
         split_seed = SYNTHETIC_VALIDATION_SEED if split == "val" else seed
-        return SyntheticScenes(num_samples, height, width, seed=split_seed, **(scene_options or {}))
+        keys = {} if sample_keys is None else {"sample_keys": sample_keys}
+        return SyntheticScenes(num_samples, height, width, seed=split_seed, **keys, **(scene_options or {}))
     if dataset not in EVALUATION_DATASETS:
         raise PWOC3DError(f"unknown dataset {dataset!r}; choose one of {EVALUATION_DATASETS}")
     if data_root is None:
@@ -75,12 +79,18 @@ def dataset_split(dataset, split, data_root=None, ground_truth="occ", synthetic_
 
 
 def recipe_sources(recipe, data_root=None, seed=0):
-    """(training sequence, validation sequence) of a `TrainingRecipe`."""
+    """(training sequence, validation sequence) of a `TrainingRecipe`.
+
+    Synthetic training scenes render only what a training batch reads
+    (`contract.TRAINING_KEYS`, and the backward keys for a temporal flip); the
+    held-out ones render everything, occlusion masks included, for the scores.
+    """
     if recipe.dataset == "synthetic":
         num_train, num_val = recipe.synthetic_size
         height, width = recipe.frame_size
+        keys = TRAINING_KEYS + (BACKWARD_KEYS if recipe.temporal_flip else ())
         train = dataset_split("synthetic", "train", synthetic_shape=(num_train, height, width), seed=seed,
-                              scene_options=dict(recipe.synthetic_train_scenes))
+                              scene_options=dict(recipe.synthetic_train_scenes), sample_keys=keys)
         val = dataset_split("synthetic", "val", synthetic_shape=(num_val, height, width))
         return train, val
     return (

@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
+from pwoc3d_keras.contract import IMAGE_KEYS, SAMPLE_KEYS, TRAINING_KEYS
 from pwoc3d_keras.data.synthetic import SyntheticScenes, SyntheticScenesOnDisk
 
 HEIGHT, WIDTH = 128, 192
@@ -52,7 +53,7 @@ def photometric_errors(sample):
 
 def test_sample_has_the_documented_keys_shapes_and_ranges(steady_samples):
     sample = steady_samples[0]
-    assert tuple(sample) == SyntheticScenes.sample_keys
+    assert tuple(sample) == SAMPLE_KEYS
     channels = {"scene_flow": 4, "valid": 4, "scene_flow_backward": 4, "valid_backward": 4, "occlusion": 3}
     for key, array in sample.items():
         assert array.dtype == np.float32, key
@@ -221,3 +222,24 @@ def test_written_samples_read_back(tmp_path):
             # 8-bit PNG rounds each colour to the nearest multiple of 1/255.
             atol = 0.5 / 255 + 1e-6 if key.startswith(("left", "right")) else 0.0
             np.testing.assert_allclose(read[key], original[key], atol=atol, rtol=0, err_msg=key)
+
+
+def test_a_training_source_renders_only_its_keys_and_they_equal_the_full_samples():
+    full = SyntheticScenes(2, 64, 96, seed=3)
+    trimmed = SyntheticScenes(2, 64, 96, seed=3, sample_keys=TRAINING_KEYS)
+    assert trimmed.sample_keys == TRAINING_KEYS and full.sample_keys == SAMPLE_KEYS
+    for index in range(2):
+        sample, reference = trimmed[index], full[index]
+        assert tuple(sample) == TRAINING_KEYS
+        for key in TRAINING_KEYS:
+            np.testing.assert_array_equal(sample[key], reference[key], err_msg=key)
+
+
+def test_bad_sample_keys_are_named_and_a_trimmed_source_is_not_written(tmp_path):
+    with pytest.raises(ValueError, match="unknown keys \\['depth'\\]"):
+        SyntheticScenes(1, 64, 96, sample_keys=IMAGE_KEYS + ("depth",))
+    with pytest.raises(ValueError, match="lacks \\['right_t1'\\]"):
+        SyntheticScenes(1, 64, 96, sample_keys=IMAGE_KEYS[:3])
+    with pytest.raises(ValueError, match="leave out \\['scene_flow_backward', 'valid_backward', 'occlusion'\\]"):
+        SyntheticScenes(1, 64, 96, sample_keys=TRAINING_KEYS).write(tmp_path)
+    assert not list(tmp_path.iterdir())

@@ -1,7 +1,10 @@
 """recipe_sources and dataset_split: the synthetic recipe's training scenes, and a held-out split that never moves."""
 
+import dataclasses
+
 import pytest
 
+from pwoc3d_keras.contract import BACKWARD_KEYS, SAMPLE_KEYS, TRAINING_KEYS
 from pwoc3d_keras.data.synthetic.scene import SceneOptions
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.training.recipes import RECIPES
@@ -21,6 +24,14 @@ def test_the_synthetic_recipe_trains_on_its_own_scene_options_and_scores_the_def
     for name, value in options.items():
         assert getattr(train.options, name) == value
     assert val.options == SceneOptions()
+
+
+def test_training_scenes_render_what_a_batch_reads_and_the_held_out_ones_everything():
+    recipe = RECIPES["synthetic"]
+    train, val = recipe_sources(recipe)
+    assert train.sample_keys == TRAINING_KEYS and val.sample_keys == SAMPLE_KEYS
+    flipped, _ = recipe_sources(dataclasses.replace(recipe, temporal_flip=True))
+    assert set(flipped.sample_keys) == set(TRAINING_KEYS + BACKWARD_KEYS)
 
 
 def test_the_held_out_split_refuses_scene_options():

@@ -34,6 +34,7 @@ from pwoc3d_keras.contract import (
     GT_VALID_BACKWARD,
     IMAGE_KEYS,
     SAMPLE_KEYS,
+    check_sample_keys,
 )
 from pwoc3d_keras.data.synthetic import ground_truth, render
 from pwoc3d_keras.data.synthetic.scene import SceneOptions, random_scene, stereo_camera
@@ -46,17 +47,24 @@ METADATA_FILE = "synthetic.json"
 _FLOW_FILES = {GT_SCENE_FLOW: "scene_flow.sfl", GT_SCENE_FLOW_BACKWARD: "scene_flow_backward.sfl"}
 
 
-def render_sample(scene):
-    """The sample dict (every key of `contract.SAMPLE_KEYS`, float32 arrays) of a scene."""
+def render_sample(scene, keys=SAMPLE_KEYS):
+    """The sample dict (the `keys` of `contract.SAMPLE_KEYS`, float32 arrays) of a scene.
+
+    Only what `keys` asks for is computed: the occlusion masks cast three more
+    rays per pixel, a quarter of a sample's cost, which training never reads.
+    """
     hits = {view: render.pixel_hits(scene, view) for view in IMAGE_KEYS}
     sample = {view: render.render(scene, view, hits[view]) for view in IMAGE_KEYS}
-    sample[GT_SCENE_FLOW] = ground_truth.scene_flow(scene, hits["left_t0"], "left_t1")
-    sample[GT_SCENE_FLOW_BACKWARD] = ground_truth.scene_flow(scene, hits["left_t1"], "left_t0")
-    sample[GT_VALID] = np.ones_like(sample[GT_SCENE_FLOW])
-    sample[GT_VALID_BACKWARD] = np.ones_like(sample[GT_SCENE_FLOW_BACKWARD])
-    sample[GT_OBJECT_MAP] = ground_truth.object_map(scene, hits["left_t0"])
-    sample[GT_OCCLUSION] = ground_truth.occlusion(scene, hits["left_t0"])
-    return {key: sample[key] for key in SAMPLE_KEYS}
+    ground_truths = {
+        GT_SCENE_FLOW: lambda: ground_truth.scene_flow(scene, hits["left_t0"], "left_t1"),
+        GT_SCENE_FLOW_BACKWARD: lambda: ground_truth.scene_flow(scene, hits["left_t1"], "left_t0"),
+        GT_VALID: lambda: np.ones((scene.camera.height, scene.camera.width, 4), np.float32),
+        GT_VALID_BACKWARD: lambda: np.ones((scene.camera.height, scene.camera.width, 4), np.float32),
+        GT_OBJECT_MAP: lambda: ground_truth.object_map(scene, hits["left_t0"]),
+        GT_OCCLUSION: lambda: ground_truth.occlusion(scene, hits["left_t0"]),
+    }
+    sample.update({key: ground_truths[key]() for key in keys if key in ground_truths})
+    return {key: sample[key] for key in keys}
 
 
 class SyntheticScenes(collections.abc.Sequence):
@@ -66,9 +74,13 @@ class SyntheticScenes(collections.abc.Sequence):
         num_samples: number of samples.
         height, width: image size in pixels, each at least 64.
         seed: sample i depends only on (seed, i).
+        sample_keys: the keys of `contract.SAMPLE_KEYS` a sample holds (the
+            images always among them); by default all. A training source asks
+            for `contract.TRAINING_KEYS` and renders faster; what it holds is
+            the same as the full sample's, key for key.
         **scene_options: fields of `SceneOptions` (e.g. `illumination_change=0`).
 
-    A sample holds every key of `contract.SAMPLE_KEYS`: the four images float32
+    A sample holds the `sample_keys` of these: the four images float32
     (height, width, 3) in [0, 1]; `scene_flow` and `scene_flow_backward` float32 (height, width, 4)
     u, v, d0, d1 in pixels, exact from the geometry for every pixel of left_t0
     (resp. left_t1); `valid`, `valid_backward` all ones; `object_map`
@@ -77,9 +89,7 @@ class SyntheticScenes(collections.abc.Sequence):
     "synthetic_000042".
     """
 
-    sample_keys = SAMPLE_KEYS
-
-    def __init__(self, num_samples, height=256, width=512, seed=0, **scene_options):
+    def __init__(self, num_samples, height=256, width=512, seed=0, sample_keys=SAMPLE_KEYS, **scene_options):
         self.num_samples = operator.index(num_samples)
         if self.num_samples < 0:
             raise ValueError(f"num_samples must be >= 0, got {num_samples}")
@@ -88,6 +98,8 @@ class SyntheticScenes(collections.abc.Sequence):
         if height < SIZE_MULTIPLE or width < SIZE_MULTIPLE:
             raise ValueError(f"image size must be at least {SIZE_MULTIPLE}x{SIZE_MULTIPLE}, got {height}x{width}")
         self.height, self.width, self.seed = int(height), int(width), int(seed)
+        check_sample_keys(tuple(sample_keys))
+        self.sample_keys = tuple(key for key in SAMPLE_KEYS if key in sample_keys)
         self.options = _scene_options(scene_options)
         self._camera = stereo_camera(self.height, self.width, self.options)
         self.names = [f"synthetic_{index:06d}" for index in range(self.num_samples)]
@@ -107,7 +119,7 @@ class SyntheticScenes(collections.abc.Sequence):
         return random_scene(rng, self._camera, self.options)
 
     def __getitem__(self, index):
-        return render_sample(self.scene(index))
+        return render_sample(self.scene(index), self.sample_keys)
 
     def write(self, root):
         """Render every sample and write it under `root` (layout in the module docstring).
@@ -115,6 +127,9 @@ class SyntheticScenes(collections.abc.Sequence):
         The description file is written last, so an interrupted write leaves a
         folder that `SyntheticScenesOnDisk` refuses rather than half reads.
         """
+        if self.sample_keys != SAMPLE_KEYS:
+            missing = [key for key in SAMPLE_KEYS if key not in self.sample_keys]
+            raise ValueError(f"the disk layout stores every sample key; these scenes leave out {missing}")
         root = pathlib.Path(root)
         root.mkdir(parents=True, exist_ok=True)
         for name, sample in zip(self.names, self):
