@@ -247,8 +247,8 @@ RECIPES = {
     # them training; the rest starts up, scores and draws): fresh scenes every
     # step, one scene a step (a step of batch 1 costs 0.55 of one of batch 2
     # here, and in the same minutes twice the steps learned more than half
-    # as many of batch 2), the staged start (fpn for 10 of the 12 epochs but
-    # at most 70 % of the budget, so that the full stage always runs), AdamW
+    # as many of batch 2), the staged start (fpn for 11 of the 13 epochs but
+    # at most 75 % of the budget, so that the full stage always runs), AdamW
     # with a warm-up and a cosine decay, and clipping (docs/training.md has
     # the measurements behind each choice). The training scenes hold more
     # objects, larger sideways motions and a wider range of texture contrast
@@ -259,6 +259,8 @@ RECIPES = {
     # mean estimate, where the same run without it learned to match. One
     # thread per TensorFlow operation: at this size an operation is too small
     # to split over the cores, and a step runs a third faster (threads.py).
+    # 13 epochs fill the 8.5 minutes on the slower of our two machines since
+    # the training scenes leave out what training does not read (0.4.1).
     "synthetic": TrainingRecipe(
         name="synthetic",
         dataset="synthetic",
@@ -266,7 +268,7 @@ RECIPES = {
         val_split="val",
         batch_size=1,
         crop_size=None,
-        epochs=12,
+        epochs=13,
         steps_per_epoch=100,
         learning_rates=(1e-3, 1e-5),
         boundary_epochs=(1,),
@@ -287,8 +289,8 @@ RECIPES = {
         weight_decay=1e-4,
         clipnorm=1.0,
         staged=True,
-        stage_one_epochs=10,
-        stage_one_time_share=0.7,
+        stage_one_epochs=11,
+        stage_one_time_share=0.75,
         intra_op_threads=1,
     ),
 }
