@@ -2,7 +2,7 @@
 
 import os
 
-from pwoc3d_keras.contract import BACKWARD_KEYS, TRAINING_KEYS
+from pwoc3d_keras.contract import BACKWARD_KEYS, SAMPLE_KEYS, TRAINING_KEYS
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.training.recipes import RECIPES
 
@@ -51,8 +51,9 @@ def dataset_split(dataset, split, data_root=None, ground_truth="occ", synthetic_
             synthetic_shape = (recipe.synthetic_size[1], *recipe.frame_size)
         num_samples, height, width = synthetic_shape
         split_seed = SYNTHETIC_VALIDATION_SEED if split == "val" else seed
-        keys = {} if sample_keys is None else {"sample_keys": sample_keys}
-        return SyntheticScenes(num_samples, height, width, seed=split_seed, **keys, **(scene_options or {}))
+        return SyntheticScenes(num_samples, height, width, seed=split_seed,
+                               sample_keys=SAMPLE_KEYS if sample_keys is None else sample_keys,
+                               **(scene_options or {}))
     if dataset not in EVALUATION_DATASETS:
         raise PWOC3DError(f"unknown dataset {dataset!r}; choose one of {EVALUATION_DATASETS}")
     if data_root is None:

@@ -55,11 +55,15 @@ def render_sample(scene, keys=SAMPLE_KEYS):
     """
     hits = {view: render.pixel_hits(scene, view) for view in IMAGE_KEYS}
     sample = {view: render.render(scene, view, hits[view]) for view in IMAGE_KEYS}
+
+    def everywhere_valid():
+        return np.ones((scene.camera.height, scene.camera.width, 4), np.float32)
+
     ground_truths = {
         GT_SCENE_FLOW: lambda: ground_truth.scene_flow(scene, hits["left_t0"], "left_t1"),
         GT_SCENE_FLOW_BACKWARD: lambda: ground_truth.scene_flow(scene, hits["left_t1"], "left_t0"),
-        GT_VALID: lambda: np.ones((scene.camera.height, scene.camera.width, 4), np.float32),
-        GT_VALID_BACKWARD: lambda: np.ones((scene.camera.height, scene.camera.width, 4), np.float32),
+        GT_VALID: everywhere_valid,
+        GT_VALID_BACKWARD: everywhere_valid,
         GT_OBJECT_MAP: lambda: ground_truth.object_map(scene, hits["left_t0"]),
         GT_OCCLUSION: lambda: ground_truth.occlusion(scene, hits["left_t0"]),
     }
