@@ -1,3 +1,3 @@
 """PWOC-3D: occlusion-aware stereo scene flow in Keras 3."""
 
-__version__ = "0.4.1"
+__version__ = "0.4.2"

@@ -261,8 +261,9 @@ RECIPES = {
     # to split over the cores, and a step runs a third faster (threads.py).
     # 13 epochs fill the 8.5 minutes on the slower of our two machines since
     # the training scenes leave out what training does not read (0.4.1).
-    # A peak rate of 5e-4: at 1e-3 the flow started to match after 700 to
-    # 1,100 steps depending on the seed, at 5e-4 after 500 to 700 (0.4.2).
+    # A peak rate of 7e-4 (0.4.2): at 1e-3 the flow started to match after
+    # 700 to 1,100 steps depending on the seed, at 5e-4 after 500 to 700 but
+    # the disparity learned more slowly; 7e-4 gets most of both.
     "synthetic": TrainingRecipe(
         name="synthetic",
         dataset="synthetic",
@@ -272,7 +273,7 @@ RECIPES = {
         crop_size=None,
         epochs=13,
         steps_per_epoch=100,
-        learning_rates=(5e-4, 1e-5),
+        learning_rates=(7e-4, 1e-5),
         boundary_epochs=(1,),
         loss="authors",
         augment=False,
