@@ -182,8 +182,15 @@ def assign_checkpoint(model, tensors, source="checkpoint"):
     """Assign checkpoint `tensors` to `model`, after checking they match exactly.
 
     Raises CheckpointError naming every missing, unexpected or mis-shaped key,
-    before any variable is changed.
+    or a model whose width is not the authors' (`PWOC3DConfig.width`), before
+    any variable is changed.
     """
+    width = model.pwoc3d_config.width
+    if width != 1.0:
+        raise CheckpointError(
+            f"{source} holds the authors' full-width network; this model has PWOC3DConfig.width={width:g} "
+            f"(build it with width=1.0 to load the authors' weights)"
+        )
     variables = checkpoint_variables(model)
     missing = sorted(set(variables) - set(tensors))
     unexpected = sorted(set(tensors) - set(variables))

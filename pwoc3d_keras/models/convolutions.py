@@ -68,6 +68,11 @@ class SingleFilterConv2D(keras.layers.Conv2D):
         return super().convolution_op(inputs, with_zero_filter)[..., :1]
 
 
+def scaled(channels, width):
+    """`channels` of a hidden convolution in a network of `width` (see `PWOC3DConfig.width`)."""
+    return max(1, round(channels * width))
+
+
 def conv(filters, name, dtype_policy, kernel_size=3, strides=1, dilation_rate=1, activation=leaky_relu,
          kernel_initializer=None, bias_initializer="zeros"):
     """A 'same'-padded convolution computing in `dtype_policy`, orthogonal kernel and zero bias unless told otherwise."""

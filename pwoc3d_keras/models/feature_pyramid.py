@@ -2,7 +2,7 @@
 
 import keras
 
-from pwoc3d_keras.models.convolutions import conv, upconv
+from pwoc3d_keras.models.convolutions import conv, scaled, upconv
 from pwoc3d_keras.models.precision import compute_dtype, sub_network
 
 # (name, channels, stride) of the bottom-up encoder.
@@ -18,7 +18,7 @@ ENCODER = (
 SKIPS = (("conv5b", 128), ("conv4b", 96), ("conv3b", 64), ("conv2b", 32))
 
 
-def feature_pyramid_network(dtype_policy, feature_pyramid=True, name="feature_pyramid_network"):
+def feature_pyramid_network(dtype_policy, feature_pyramid=True, width=1.0, name="feature_pyramid_network"):
     """The feature tower: one image in, pyramid levels 6, 5, 4, 3, 2 out.
 
     Encoder: 3x3 convolutions (LeakyReLU 0.1), 16 s2, 16, 32 s2, 32, 64 s2,
@@ -33,20 +33,22 @@ def feature_pyramid_network(dtype_policy, feature_pyramid=True, name="feature_py
 
     Input: (batch, H, W, 3) with H, W multiples of 64.
     Outputs: five maps (batch, H / 2**l, W / 2**l, C_l) for l = 6..2 with
-    C = 196, 128, 96, 64, 32, all in the compute dtype of `dtype_policy`.
+    C = 196, 128, 96, 64, 32 (times `width`, see `PWOC3DConfig.width`), all
+    in the compute dtype of `dtype_policy`.
     """
     image = keras.Input(shape=(None, None, 3), name="image", dtype=compute_dtype(dtype_policy))
     encoded = {}
     x = image
     for layer_name, channels, stride in ENCODER:
-        x = conv(channels, layer_name, dtype_policy, strides=stride)(x)
+        x = conv(scaled(channels, width), layer_name, dtype_policy, strides=stride)(x)
         encoded[layer_name] = x
     if not feature_pyramid:
         levels = [encoded["conv6b"]] + [encoded[skip] for skip, _ in SKIPS]
         return sub_network(image, levels, name, dtype_policy)
 
-    levels = [conv(196, "pyramid_top", dtype_policy, kernel_size=1)(encoded["conv6b"])]
+    levels = [conv(scaled(196, width), "pyramid_top", dtype_policy, kernel_size=1)(encoded["conv6b"])]
     for level, (skip, channels) in zip(range(5, 1, -1), SKIPS):
+        channels = scaled(channels, width)
         upsampled = upconv(channels, f"upsample_{level + 1}_to_{level}", dtype_policy)(levels[-1])
         merged = keras.layers.Add(name=f"merge_{level}", dtype=dtype_policy)([upsampled, encoded[skip]])
         levels.append(conv(channels, f"refine_{level}", dtype_policy)(merged))

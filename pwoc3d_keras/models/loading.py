@@ -8,7 +8,6 @@ import zipfile
 import h5py
 import keras
 
-from pwoc3d_keras.constants import VARIANTS
 from pwoc3d_keras.errors import CheckpointError, FormatError, PWOC3DError
 from pwoc3d_keras.models.checkpoint import (
     assign_checkpoint,
@@ -17,6 +16,7 @@ from pwoc3d_keras.models.checkpoint import (
     resolve_checkpoint,
 )
 from pwoc3d_keras.models.config import PWOC3DConfig
+from pwoc3d_keras.models.feature_pyramid import ENCODER
 from pwoc3d_keras.models.pretrained import (
     PRETRAINED,
     is_pretrained_name,
@@ -26,17 +26,48 @@ from pwoc3d_keras.models.pretrained import (
 from pwoc3d_keras.models.pwoc3d import PWOC3D
 
 
-def _count_arrays(path):
-    """The number of weight arrays in a Keras `.weights.h5` file."""
-    count = 0
+def _array_shapes(path):
+    """The shapes of the weight arrays in a Keras `.weights.h5` file, by their path in it."""
+    shapes = {}
 
-    def visit(_, item):
-        nonlocal count
-        count += isinstance(item, h5py.Dataset)
+    def visit(name, item):
+        if isinstance(item, h5py.Dataset):
+            shapes[name] = item.shape
 
     with h5py.File(path, "r") as f:
         f.visititems(visit)
-    return count
+    return shapes
+
+
+def weights_file_config(path, dtype_policy=None):
+    """The `PWOC3DConfig` of the network whose weights the `.weights.h5` file `path` holds.
+
+    Keras weight files address layers by class and position, not by name, so
+    the variant and width are read off the kernels' shapes, which only some
+    layers have:
+    - (3, 3, 3, C): the tower's first convolution, C = 16 * width channels;
+    - (1, 1, ., .): the top of the feature pyramid (variants "fpn" and "full");
+    - (3, 3, ., 1): an occlusion estimator's mask (variant "full").
+    (No hidden convolution has a single filter: `PWOC3DConfig.width` keeps
+    two at least.) Widths whose first convolution rounds to another width's
+    channels are not told apart; pass the config to `load_pwoc3d` for such a file.
+    """
+    shapes = _array_shapes(path)
+    kernels = [shape for shape in shapes.values() if len(shape) == 4]
+    first = [shape for shape in kernels if shape[:3] == (3, 3, 3)]
+    if len(first) != 1:
+        raise CheckpointError(
+            f"weights file {path} holds {len(shapes)} arrays and {len(first)} 3x3 convolutions of an RGB "
+            f"image, which matches no PWOC-3D network (its feature tower starts with one)"
+        )
+    if any(shape[:2] == (3, 3) and shape[3] == 1 for shape in kernels):
+        variant = "full"
+    elif any(shape[:2] == (1, 1) for shape in kernels):
+        variant = "fpn"
+    else:
+        variant = "basic"
+    width = first[0][3] / ENCODER[0][1]
+    return PWOC3DConfig(variant=variant, width=width, dtype_policy=dtype_policy)
 
 
 @contextlib.contextmanager
@@ -62,26 +93,6 @@ def unreadable_weights(path, kind):
         raise FormatError(f"{path} is not a readable {kind}: {type(error).__name__}: {error}") from error
 
 
-def _model_for_weights(path):
-    """A model of the variant whose weights `path` holds.
-
-    Keras weight files address layers by class and position, not by name,
-    so the variant is recognised by the number of arrays; variants are tried
-    from the most common one, the full model (the last of `VARIANTS`).
-    """
-    count = _count_arrays(path)
-    counts = {}
-    for variant in reversed(VARIANTS):
-        model = PWOC3D(PWOC3DConfig(variant=variant))
-        counts[variant] = len(model.weights)
-        if counts[variant] == count:
-            return model
-    raise CheckpointError(
-        f"weights file {path} holds {count} arrays, which matches no PWOC-3D variant "
-        f"({', '.join(f'{v}: {n}' for v, n in counts.items())})"
-    )
-
-
 def with_dtype_policy(model, dtype_policy):
     """`model` (a PWOC3D), or a copy with the same weights built under `dtype_policy`.
 
@@ -102,43 +113,57 @@ def load_pwoc3d(path, config=None, dtype_policy=None):
       `pretrained.PRETRAINED`) that is not an existing path: downloaded and
       converted on first use, then read from the Keras cache offline;
     - `model.keras`: a saved Keras model (architecture and weights);
-    - `model.weights.h5`: Keras weights; the variant is recognised from the file;
+    - `model.weights.h5`: Keras weights; the variant and width are read off
+      the file (`weights_file_config`);
     - the authors' TF2 checkpoint: its prefix (`.../pwoc3d-kitti`), its
       `.index` file, or the folder with its `checkpoint` file; the variant
       (with or without occlusion) and the mean pixel come from the checkpoint.
 
-    `config` (a PWOC3DConfig) overrides the variant read off the file, e.g.
-    to set `rescale_output`. `dtype_policy` ("float32", "mixed_bfloat16",
+    Each builds one network. `config` (a PWOC3DConfig) overrides the variant
+    read off the file, e.g. to set `rescale_output`. `dtype_policy` ("float32", "mixed_bfloat16",
     "mixed_float16") builds the model under that policy whatever the file's;
     None keeps a `.keras` file's and otherwise follows `config` or Keras'
     global policy. Raises FileNotFoundError naming a missing path,
     CheckpointError for weights of another network, and DownloadError when
     published weights cannot be fetched.
     """
-    return with_dtype_policy(_load(os.fspath(path), config), dtype_policy)
-
-
-def _load(path, config):
-    if is_pretrained_name(path):
-        return _load(os.fspath(pretrained_weights(path)), config or pretrained_config(path))
+    path = os.fspath(path)
+    if config is not None and dtype_policy is not None:
+        config = dataclasses.replace(config, dtype_policy=dtype_policy)
     if path.endswith(".keras"):
-        if not os.path.isfile(path):
-            raise FileNotFoundError(f"model file not found: {path}")
-        # Keras reports a file that is no zip archive as "File not found".
-        if not zipfile.is_zipfile(path):
-            raise FormatError(f"{path} is not a readable Keras model (.keras): not a zip archive; it is "
-                              f"truncated, damaged or of another format")
-        with unreadable_weights(path, "Keras model (.keras)"):
-            model = keras.saving.load_model(path)
-        if not isinstance(model, PWOC3D):
-            raise CheckpointError(f"{path} holds a Keras model {model.name!r} ({type(model).__name__}, "
-                                  f"{len(model.layers)} layers), not PWOC-3D")
-        return model
+        # The file builds its own network; another policy needs a second one.
+        return with_dtype_policy(_load_keras_file(path), dtype_policy)
+    return _load(path, config, dtype_policy)
+
+
+def _load_keras_file(path):
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"model file not found: {path}")
+    # Keras reports a file that is no zip archive as "File not found".
+    if not zipfile.is_zipfile(path):
+        raise FormatError(f"{path} is not a readable Keras model (.keras): not a zip archive; it is "
+                          f"truncated, damaged or of another format")
+    with unreadable_weights(path, "Keras model (.keras)"):
+        model = keras.saving.load_model(path)
+    if not isinstance(model, PWOC3D):
+        raise CheckpointError(f"{path} holds a Keras model {model.name!r} ({type(model).__name__}, "
+                              f"{len(model.layers)} layers), not PWOC-3D")
+    return model
+
+
+def _load(path, config, dtype_policy):
+    """PWOC-3D from published weights, a `.weights.h5` file or an authors' checkpoint, built once.
+
+    The network is `config` if given, else read off the file, under `dtype_policy`.
+    """
+    if is_pretrained_name(path):
+        config = config or dataclasses.replace(pretrained_config(path), dtype_policy=dtype_policy)
+        return _load(os.fspath(pretrained_weights(path)), config, dtype_policy)
     if path.endswith(".weights.h5"):
         if not os.path.isfile(path):
             raise FileNotFoundError(f"weights file not found: {path}")
         with unreadable_weights(path, "Keras weights file (.weights.h5)"):
-            model = PWOC3D(config) if config is not None else _model_for_weights(path)
+            model = PWOC3D(config or weights_file_config(path, dtype_policy))
             model.load_weights(path)
         return model
     prefix = resolve_checkpoint(path)
@@ -149,6 +174,6 @@ def _load(path, config):
             f"({', '.join(PRETRAINED)})"
         )
     tensors = read_checkpoint(prefix)
-    model = PWOC3D(config or PWOC3DConfig(variant=checkpoint_variant(tensors)))
+    model = PWOC3D(config or PWOC3DConfig(variant=checkpoint_variant(tensors), dtype_policy=dtype_policy))
     assign_checkpoint(model, tensors, source=f"checkpoint {prefix}")
     return model

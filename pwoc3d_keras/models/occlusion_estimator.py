@@ -2,7 +2,7 @@
 
 import keras
 
-from pwoc3d_keras.models.convolutions import conv, upconv
+from pwoc3d_keras.models.convolutions import conv, scaled, upconv
 from pwoc3d_keras.models.precision import compute_dtype, sub_network
 
 # A new mask starts as "everything visible", sigmoid(2) = 0.88 at every pixel:
@@ -13,14 +13,15 @@ from pwoc3d_keras.models.precision import compute_dtype, sub_network
 VISIBLE_LOGIT = 2.0
 
 
-def occlusion_estimator(level, input_channels, dtype_policy):
+def occlusion_estimator(level, input_channels, dtype_policy, width=1.0):
     """Estimate a soft visibility mask of one warped feature map.
 
     One estimator per level serves the three warped maps (right t, left t+1,
     right t+1). Input: (batch, h, w, input_channels), the concatenation
     [features_left_t, warped, up_feat (1), up_mask (1)] (the last two, from
     level l+1 for the same warped map, absent at level 6). 3x3 convolutions
-    128, 96, 64, 32, 16 (LeakyReLU), then a 3x3 convolution to 1 channel with
+    128, 96, 64, 32, 16 (LeakyReLU; times `width`, see `PWOC3DConfig.width`),
+    then a 3x3 convolution to 1 channel with
     sigmoid: the mask in [0, 1], 1 = visible. It learns without occlusion
     labels, from the scene-flow loss alone.
 
@@ -35,8 +36,8 @@ def occlusion_estimator(level, input_channels, dtype_policy):
                          dtype=compute_dtype(dtype_policy))
     x = inputs
     for index, filters in enumerate((128, 96, 64, 32), start=1):
-        x = conv(filters, f"conv{index}", dtype_policy)(x)
-    features = conv(16, "conv_features", dtype_policy)(x)
+        x = conv(scaled(filters, width), f"conv{index}", dtype_policy)(x)
+    features = conv(scaled(16, width), "conv_features", dtype_policy)(x)
     mask = conv(1, "conv_mask", dtype_policy, activation="sigmoid", kernel_initializer="zeros",
                 bias_initializer=keras.initializers.Constant(VISIBLE_LOGIT))(features)
     name = f"occlusion_estimator_{level}"

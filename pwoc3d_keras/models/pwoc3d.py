@@ -30,7 +30,7 @@ class SceneFlowStep(NamedTuple):
     """What a level's scene flow estimator hands on.
 
     estimate: (batch, h, w, 4) u, v, d0, d1 in pixels / 20.
-    features: (batch, h, w, 32), the estimator's last features; level 2 only,
+    features: (batch, h, w, 32 * width), the estimator's last features; level 2 only,
         for the context network.
     upsampled: above level 2, `(up_flow, up_feature)`, each (batch, 2h, 2w, 4),
         for the level below: up_flow drives its warps, both enter its estimator.
@@ -153,17 +153,19 @@ def build_graph(config):
     images = Preprocessing(config.mean_pixel, name="preprocessing")(
         [inputs[key] for key in IMAGE_KEYS]
     )
-    tower = feature_pyramid_network(policy, config.feature_pyramid)
+    tower = feature_pyramid_network(policy, config.feature_pyramid, config.width)
     pyramids = {key: tower(image) for key, image in zip(IMAGE_KEYS, images)}
     feature_channels = {level: output.shape[-1] for level, output in zip(PYRAMID_LEVELS, tower.outputs)}
     estimators = {
         "scene_flow": {
             level: scene_flow_estimator(
-                level, _estimator_channels(level, feature_channels[level], config.search_range), policy)
+                level, _estimator_channels(level, feature_channels[level], config.search_range), policy,
+                config.width)
             for level in PYRAMID_LEVELS
         },
         "occlusion": {
-            level: occlusion_estimator(level, _occlusion_channels(level, feature_channels[level]), policy)
+            level: occlusion_estimator(level, _occlusion_channels(level, feature_channels[level]), policy,
+                                       config.width)
             for level in PYRAMID_LEVELS
         } if config.occlusion else {},
     }
@@ -177,9 +179,8 @@ def build_graph(config):
         )
 
     finest = steps[2]
-    residual = context_network(policy)(
-        keras.layers.Concatenate(name="context_input", dtype=policy)([finest.features, finest.estimate])
-    )
+    context_input = keras.layers.Concatenate(name="context_input", dtype=policy)([finest.features, finest.estimate])
+    residual = context_network(policy, context_input.shape[-1], config.width)(context_input)
     refined = keras.layers.Add(name="refined_level_2", dtype=FLOAT32)([finest.estimate, residual])
     outputs = {
         key: keras.layers.Activation("linear", name=f"output_level_{level}", dtype=FLOAT32)(steps[level].estimate)
