@@ -33,11 +33,11 @@ def main():
 
     from pwoc3d_keras.constants import PRECISIONS
     from pwoc3d_keras.contract import PRED_SCENE_FLOW
+    from pwoc3d_keras.evaluation.scene_flow import format_table
+    from pwoc3d_keras.evaluation.scoring import score
     from pwoc3d_keras.inference import Predictor
     from pwoc3d_keras.models import load_pwoc3d
-    from pwoc3d_keras.training.evaluation import format_table
     from pwoc3d_keras.training.recipes import get_recipe
-    from pwoc3d_keras.training.scoring import score
     from pwoc3d_keras.training.sources import recipe_sources
 
     print(f"machine: {describe()}; backend {keras.backend.backend()}")

@@ -26,6 +26,11 @@ KITTI_COMPONENTS = ("D1", "D2", "Fl", "SF")
 OUTLIER_PIXELS = 3.0
 OUTLIER_FRACTION = 0.05
 
+# The datasets a training recipe may read (`training.recipes`), and all that
+# `training.sources.dataset_split` reads: those and Spring, which no recipe trains on.
+TRAINING_DATASETS = ("synthetic", "flyingthings3d", "kitti")
+DATASETS = (*TRAINING_DATASETS, "spring")
+
 # Mean pixels (RGB) of the authors' training sets.
 MEAN_PIXELS = {
     "kitti": (0.3791041, 0.39846687, 0.38367166),

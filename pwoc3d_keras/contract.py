@@ -107,6 +107,20 @@ def check_sample_keys(keys):
         raise ValueError(f"source.sample_keys {keys} lacks {missing}")
 
 
+def image_paths(path_of):
+    """{image key: path_of(camera, time)} of a sample's four images, in the order of `IMAGE_KEYS`.
+
+    `path_of` takes the camera, "left" or "right", and the time, 0 (t) or 1
+    (t+1), of the key ("right_t1": "right", 1), so that a reader writes its
+    folder layout once rather than once per image.
+    """
+    paths = {}
+    for key in IMAGE_KEYS:
+        camera, time = key.split("_t")
+        paths[key] = path_of(camera, int(time))
+    return paths
+
+
 def pack_target(scene_flow, valid, foreground=None):
     """The training target (..., height, width, 9) of ground truth in plain `tf` ops.
 

@@ -1,12 +1,10 @@
 """`pwoc3d evaluate`: EPE and KITTI outlier rates of weights on a dataset split."""
 
 from pwoc3d_keras.cli import EXIT_OK, add_precision_argument
-from pwoc3d_keras.constants import PRECISIONS
+from pwoc3d_keras.constants import DATASETS, PRECISIONS
 
 
 def add_parser(subparsers):
-    from pwoc3d_keras.training.sources import EVALUATION_DATASETS
-
     parser = subparsers.add_parser(
         "evaluate",
         help="score weights on a dataset split next to the zero-motion estimate",
@@ -20,7 +18,7 @@ def add_parser(subparsers):
     )
     parser.add_argument("weights", help="weights: .keras, .weights.h5, an authors' checkpoint, or a name "
                                         "of the published weights (kitti, ft3d; see 'pwoc3d weights')")
-    parser.add_argument("--dataset", required=True, choices=EVALUATION_DATASETS, help="dataset to score on")
+    parser.add_argument("--dataset", required=True, choices=DATASETS, help="dataset to score on")
     parser.add_argument("--data-root", help="the dataset's folder (not needed for synthetic)")
     parser.add_argument("--split", default="val", help="split (default %(default)s: the authors' validation split)")
     parser.add_argument("--ground-truth", default="occ", choices=("occ", "noc"),
@@ -32,10 +30,10 @@ def add_parser(subparsers):
 
 def run(args):
     from pwoc3d_keras.errors import PWOC3DError
+    from pwoc3d_keras.evaluation.occlusion import format_occlusion_table
+    from pwoc3d_keras.evaluation.scene_flow import format_table
+    from pwoc3d_keras.evaluation.scoring import score
     from pwoc3d_keras.models import load_pwoc3d
-    from pwoc3d_keras.training.evaluation import format_table
-    from pwoc3d_keras.training.occlusion_evaluation import format_occlusion_table
-    from pwoc3d_keras.training.scoring import score
     from pwoc3d_keras.training.sources import dataset_split
 
     if args.limit is not None and args.limit < 1:

@@ -40,6 +40,7 @@ from pwoc3d_keras.contract import (
     GT_VALID,
     GT_VALID_BACKWARD,
     IMAGE_KEYS,
+    image_paths,
 )
 from pwoc3d_keras.data.finite_scene_flow import finite_scene_flow
 from pwoc3d_keras.errors import FormatError
@@ -164,12 +165,7 @@ class FlyingThings3D(collections.abc.Sequence):
 
     def _read_images(self, sequence, frame):
         frames = self.root / f"frames_{self.pass_name}" / sequence
-        paths = {
-            "left_t0": frames / "left" / f"{frame:04d}.png",
-            "right_t0": frames / "right" / f"{frame:04d}.png",
-            "left_t1": frames / "left" / f"{frame + 1:04d}.png",
-            "right_t1": frames / "right" / f"{frame + 1:04d}.png",
-        }
+        paths = image_paths(lambda camera, time: frames / camera / f"{frame + time:04d}.png")
         images = {key: read_image(path) for key, path in paths.items()}
         for key, path in paths.items():
             _check_grid(path, images[key], images["left_t0"].shape[:2])

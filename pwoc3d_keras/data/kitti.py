@@ -20,7 +20,7 @@ import pathlib
 
 import numpy as np
 
-from pwoc3d_keras.contract import GT_OBJECT_MAP, GT_SCENE_FLOW, GT_VALID, IMAGE_KEYS
+from pwoc3d_keras.contract import GT_OBJECT_MAP, GT_SCENE_FLOW, GT_VALID, IMAGE_KEYS, image_paths
 from pwoc3d_keras.errors import FormatError
 from pwoc3d_keras.io.images import read_image, read_unchanged
 from pwoc3d_keras.io.kitti_png import read_kitti_disparity, read_kitti_flow
@@ -31,6 +31,7 @@ KITTI_VALIDATION_SCENES = (
     150, 163, 39, 136, 169, 61, 197, 87, 32, 51,
 )
 _SCENES_PER_FOLDER = 200
+_IMAGE_FOLDERS = {"left": "image_2", "right": "image_3"}
 _GROUND_TRUTH_KINDS = ("occ", "noc")
 _SPLIT_SCENES = {
     "train": tuple(sorted(set(range(_SCENES_PER_FOLDER)) - set(KITTI_VALIDATION_SCENES))),
@@ -94,19 +95,16 @@ class KittiSceneFlow(collections.abc.Sequence):
         return sample
 
     def _required_folders(self):
-        folders = ["image_2", "image_3"]
+        folders = list(_IMAGE_FOLDERS.values())
         if self._has_ground_truth:
             kind = self.ground_truth
             folders += [f"disp_{kind}_0", f"disp_{kind}_1", f"flow_{kind}", "obj_map"]
         return [self._folder / name for name in folders]
 
     def _read_images(self, scene):
-        paths = {
-            "left_t0": self._folder / "image_2" / f"{scene:06d}_10.png",
-            "right_t0": self._folder / "image_3" / f"{scene:06d}_10.png",
-            "left_t1": self._folder / "image_2" / f"{scene:06d}_11.png",
-            "right_t1": self._folder / "image_3" / f"{scene:06d}_11.png",
-        }
+        paths = image_paths(
+            lambda camera, time: self._folder / _IMAGE_FOLDERS[camera] / f"{scene:06d}_{10 + time}.png"
+        )
         images = {key: read_image(path) for key, path in paths.items()}
         grid = images["left_t0"].shape[:2]
         for key, path in paths.items():

@@ -25,7 +25,7 @@ import re
 
 import numpy as np
 
-from pwoc3d_keras.contract import BACKWARD_KEYS, FORWARD_KEYS, IMAGE_KEYS
+from pwoc3d_keras.contract import BACKWARD_KEYS, FORWARD_KEYS, IMAGE_KEYS, image_paths
 from pwoc3d_keras.data.finite_scene_flow import finite_scene_flow
 from pwoc3d_keras.errors import FormatError
 from pwoc3d_keras.io.images import read_image
@@ -127,12 +127,7 @@ class Spring(collections.abc.Sequence):
         return sorted(frame for frame in frames if frame + 1 in frames)
 
     def _read_images(self, scene, frame):
-        paths = {
-            "left_t0": self._image_path(scene, "left", frame),
-            "right_t0": self._image_path(scene, "right", frame),
-            "left_t1": self._image_path(scene, "left", frame + 1),
-            "right_t1": self._image_path(scene, "right", frame + 1),
-        }
+        paths = image_paths(lambda camera, time: self._image_path(scene, camera, frame + time))
         images = {key: read_image(path) for key, path in paths.items()}
         for key, path in paths.items():
             if images[key].shape != images["left_t0"].shape:

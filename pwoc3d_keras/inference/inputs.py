@@ -23,12 +23,13 @@ from collections.abc import Sequence
 from typing import NamedTuple
 
 from pwoc3d_keras.constants import SIZE_MULTIPLE
-from pwoc3d_keras.contract import IMAGE_KEYS
+from pwoc3d_keras.contract import IMAGE_KEYS, image_paths
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.io.images import read_image
 
 _KITTI_SPLITS = ("training", "testing")
 _KITTI_FRAME = re.compile(r"^(\d{6})_10\.png$")
+_KITTI_IMAGE_FOLDERS = {"left": "image_2", "right": "image_3"}
 
 
 class SampleFiles(NamedTuple):
@@ -122,7 +123,7 @@ def _folder_samples(folder):
 
 
 def _kitti_samples(folder):
-    for side in ("image_2", "image_3"):
+    for side in _KITTI_IMAGE_FOLDERS.values():
         if not (folder / side).is_dir():
             raise FileNotFoundError(errno.ENOENT, "KITTI folder not found", str(folder / side))
     frames = sorted(match.group(1) for path in (folder / "image_2").iterdir()
@@ -131,12 +132,9 @@ def _kitti_samples(folder):
         raise PWOC3DError(f"{folder / 'image_2'}: no KITTI frames NNNNNN_10.png")
     samples = []
     for frame in frames:
-        paths = {
-            "left_t0": folder / "image_2" / f"{frame}_10.png",
-            "right_t0": folder / "image_3" / f"{frame}_10.png",
-            "left_t1": folder / "image_2" / f"{frame}_11.png",
-            "right_t1": folder / "image_3" / f"{frame}_11.png",
-        }
+        paths = image_paths(
+            lambda camera, time: folder / _KITTI_IMAGE_FOLDERS[camera] / f"{frame}_{10 + time}.png"
+        )
         missing = [str(path) for path in paths.values() if not path.is_file()]
         if missing:
             raise PWOC3DError(f"KITTI frame {frame}_10 is incomplete: missing {', '.join(missing)}")
@@ -156,12 +154,7 @@ def _sequence_samples(folder):
         raise PWOC3DError(f"{folder}: a sequence needs at least two frames, found {len(left)}")
     samples = []
     for frame_t0, frame_t1 in zip(left, left[1:]):
-        paths = {
-            "left_t0": folder / "left" / frame_t0,
-            "right_t0": folder / "right" / frame_t0,
-            "left_t1": folder / "left" / frame_t1,
-            "right_t1": folder / "right" / frame_t1,
-        }
+        paths = image_paths(lambda camera, time: folder / camera / (frame_t0, frame_t1)[time])
         samples.append(SampleFiles(pathlib.Path(frame_t0).stem, paths))
     return samples
 

@@ -3,51 +3,21 @@
 `y_true` is the training target of `contract.py` (batch, height, width, 9):
 ground truth u, v, d0, d1 in pixels, the validity of each, the foreground.
 `y_pred` is the `PRED_SCENE_FLOW` output (batch, height, width, 4) in pixels, at
-the ground truth's size. Components:
-
-    D1: d0, error |d0_gt - d0|, valid where d0 is known
-    D2: d1, error |d1_gt - d1|, valid where d1 is known
-    Fl: optical flow, error ||(u, v)_gt - (u, v)||_2, valid where u and v are known
-    SF: all four, error ||gt - prediction||_2 of the 4-vector, valid where all are
-
-A pixel is an outlier of D1, D2 or Fl where its error is > 3 px and > 5 % of the
-ground truth's magnitude (|d| for disparities, ||(u, v)|| for flow); of SF
-where it is an outlier of any of the three. Each metric keeps the sum of its
-per-pixel values and the number of pixels across batches (the KITTI devkit's
-pooling over all pixels of all frames), so `result()` is sum / count; it is 0
-while no pixel was valid.
+the ground truth's size. The components (D1, D2, Fl, SF), their validity and
+the KITTI outlier rule are those of `pwoc3d_keras.evaluation.kitti`. Each
+metric keeps the sum of its per-pixel values and the number of pixels across
+batches (the KITTI devkit's pooling over all pixels of all frames), so
+`result()` is sum / count; it is 0 while no pixel was valid.
 """
 
 import keras
 from keras import ops
 
-from pwoc3d_keras.constants import KITTI_COMPONENTS, OUTLIER_FRACTION, OUTLIER_PIXELS
+from pwoc3d_keras.constants import KITTI_COMPONENTS
 from pwoc3d_keras.contract import TARGET_CHANNELS, unpack_target
+from pwoc3d_keras.evaluation.kitti import component_errors, outliers
 
 REGIONS = ("all", "bg", "fg")
-
-
-def _norm(x):
-    return ops.sqrt(ops.sum(ops.square(x), axis=-1))
-
-
-def _errors(y_true, y_pred):
-    """Per component: (error, ground-truth magnitude, validity), each (batch, height, width).
-
-    SF carries no magnitude: its outliers are derived from the other three.
-    """
-    gt, valid, _ = unpack_target(y_true)
-    return {
-        "D1": (ops.abs(gt[..., 2] - y_pred[..., 2]), ops.abs(gt[..., 2]), valid[..., 2]),
-        "D2": (ops.abs(gt[..., 3] - y_pred[..., 3]), ops.abs(gt[..., 3]), valid[..., 3]),
-        "Fl": (_norm(gt[..., 0:2] - y_pred[..., 0:2]), _norm(gt[..., 0:2]), valid[..., 0] * valid[..., 1]),
-        "SF": (_norm(gt - y_pred), None, ops.prod(valid, axis=-1)),
-    }
-
-
-def _outlier(error, magnitude):
-    flagged = ops.logical_and(error > OUTLIER_PIXELS, error > OUTLIER_FRACTION * magnitude)
-    return ops.cast(flagged, error.dtype)
 
 
 def _region_mask(y_true, region):
@@ -78,7 +48,7 @@ class _ValidPixelMean(keras.metrics.Metric):
     """Mean of a per-pixel value over the valid pixels of a region, pooled across batches.
 
     Subclasses define `_per_pixel(errors) -> (batch, height, width)` from the
-    output of `_errors` for `self.component`. An optional `sample_weight` of
+    output of `kitti.component_errors` for `self.component`. An optional `sample_weight` of
     shape (batch,) weights every pixel of its sample.
     """
 
@@ -101,8 +71,9 @@ class _ValidPixelMean(keras.metrics.Metric):
         y_true = ops.convert_to_tensor(y_true, self.dtype)
         y_pred = ops.convert_to_tensor(y_pred, self.dtype)
         _check_shapes(y_true, y_pred, self.name)
-        errors = _errors(y_true, y_pred)
-        weight = errors[self.component][2] * _region_mask(y_true, self.region)
+        target = unpack_target(y_true)
+        errors = component_errors(target.scene_flow, target.valid, y_pred, ops)
+        weight = ops.cast(errors[self.component][2], self.dtype) * _region_mask(y_true, self.region)
         if sample_weight is not None:
             weight = weight * ops.reshape(ops.convert_to_tensor(sample_weight, self.dtype), (-1, 1, 1))
         self.total.assign_add(ops.sum(self._per_pixel(errors) * weight))
@@ -139,10 +110,7 @@ class OutlierRate(_ValidPixelMean):
     prefix = "outliers"
 
     def _per_pixel(self, errors):
-        if self.component == "SF":
-            flags = [_outlier(*errors[c][0:2]) for c in ("D1", "D2", "Fl")]
-            return 100.0 * ops.maximum(ops.maximum(flags[0], flags[1]), flags[2])
-        return 100.0 * _outlier(*errors[self.component][0:2])
+        return 100.0 * ops.cast(outliers(errors, self.component, ops), self.dtype)
 
 
 def scene_flow_metrics(regions=("all",)):

@@ -9,10 +9,9 @@ them, and become steps once the number of steps per epoch is known.
 
 import dataclasses
 
-from pwoc3d_keras.constants import MEAN_PIXELS
+from pwoc3d_keras.constants import MEAN_PIXELS, TRAINING_DATASETS
 from pwoc3d_keras.errors import PWOC3DError
 
-DATASETS = ("synthetic", "flyingthings3d", "kitti")
 # "authors" and "paper" are the multi-scale variants of `losses.multiscale_loss`;
 # FINE_TUNING_LOSS is `losses.FineTuningLoss` on the scene flow output.
 FINE_TUNING_LOSS = "fine_tuning"
@@ -30,7 +29,7 @@ class TrainingRecipe:
 
     Attributes:
         name: the recipe's name.
-        dataset: one of `DATASETS`.
+        dataset: one of `constants.TRAINING_DATASETS`.
         train_split, val_split: the dataset's splits to train on and to validate on.
         batch_size: samples per step.
         crop_size: (height, width) of the random training crops, multiples of 64, or None.
@@ -100,8 +99,10 @@ class TrainingRecipe:
     intra_op_threads: int | None = None
 
     def __post_init__(self):
-        if self.dataset not in DATASETS:
-            raise PWOC3DError(f"recipe {self.name!r}: unknown dataset {self.dataset!r}; choose one of {DATASETS}")
+        if self.dataset not in TRAINING_DATASETS:
+            raise PWOC3DError(
+                f"recipe {self.name!r}: unknown dataset {self.dataset!r}; choose one of {TRAINING_DATASETS}"
+            )
         if self.loss not in LOSSES:
             raise PWOC3DError(f"recipe {self.name!r}: unknown loss {self.loss!r}; choose one of {LOSSES}")
         if len(self.learning_rates) != len(self.boundary_epochs) + 1:

@@ -2,6 +2,7 @@
 
 import os
 
+from pwoc3d_keras.constants import DATASETS
 from pwoc3d_keras.contract import BACKWARD_KEYS, SAMPLE_KEYS, TRAINING_KEYS
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.training.recipes import RECIPES
@@ -9,7 +10,6 @@ from pwoc3d_keras.training.recipes import RECIPES
 # The held-out synthetic scenes: one seed that no training run uses, so that
 # every run (and `pwoc3d evaluate --dataset synthetic`) scores the same samples.
 SYNTHETIC_VALIDATION_SEED = 1_000_000
-EVALUATION_DATASETS = ("kitti", "flyingthings3d", "spring", "synthetic")
 
 
 def dataset_split(dataset, split, data_root=None, ground_truth="occ", synthetic_shape=None, seed=0,
@@ -17,7 +17,7 @@ def dataset_split(dataset, split, data_root=None, ground_truth="occ", synthetic_
     """The sequence of one split of `dataset`.
 
     Args:
-        dataset: one of `EVALUATION_DATASETS`.
+        dataset: one of `constants.DATASETS`.
         split: the dataset's split name; for "synthetic", "val" is the fixed
             held-out set (seed `SYNTHETIC_VALIDATION_SEED`) and "train" the
             scenes of `seed`.
@@ -54,8 +54,8 @@ def dataset_split(dataset, split, data_root=None, ground_truth="occ", synthetic_
         return SyntheticScenes(num_samples, height, width, seed=split_seed,
                                sample_keys=SAMPLE_KEYS if sample_keys is None else sample_keys,
                                **(scene_options or {}))
-    if dataset not in EVALUATION_DATASETS:
-        raise PWOC3DError(f"unknown dataset {dataset!r}; choose one of {EVALUATION_DATASETS}")
+    if dataset not in DATASETS:
+        raise PWOC3DError(f"unknown dataset {dataset!r}; choose one of {DATASETS}")
     if data_root is None:
         raise PWOC3DError(f"dataset {dataset!r} needs its folder: pass data_root (--data-root)")
     if not os.path.isdir(data_root):

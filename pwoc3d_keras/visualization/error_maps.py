@@ -10,13 +10,14 @@ is 1 exactly at the KITTI outlier threshold (3 px or 5 %, whichever is
 larger). `n` is coloured with the devkit's 10-bin log table, bins doubling
 from [0, 1/16) (dark blue) to [16, inf) (dark red). Invalid pixels are black.
 
-The plain outlier map draws KITTI outliers (E > 3 px and E > 5 % of M) red,
-inliers blue and invalid pixels black.
+The plain outlier map draws KITTI outliers (E > 3 px and E > 5 % of M,
+`evaluation.kitti.is_outlier`) red, inliers blue and invalid pixels black.
 """
 
 import numpy as np
 
 from pwoc3d_keras.constants import OUTLIER_FRACTION, OUTLIER_PIXELS
+from pwoc3d_keras.evaluation.kitti import is_outlier
 from pwoc3d_keras.visualization import _checks
 
 # Lower bound of each bin of n, and its RGB colour (KITTI devkit `LC` table).
@@ -71,11 +72,6 @@ def disparity_outlier_image(disparity, gt_disparity, valid, dilate=False):
     """Outlier map of a disparity `(height, width)`: red outliers, blue inliers, black invalid."""
     error, magnitude, valid = disparity_errors(disparity, gt_disparity, valid)
     return outlier_to_color(is_outlier(error, magnitude), valid, dilate)
-
-
-def is_outlier(error, magnitude):
-    """KITTI outlier: `error > 3` px and `error > 0.05 * magnitude`."""
-    return (error > OUTLIER_PIXELS) & (error > OUTLIER_FRACTION * magnitude)
 
 
 def error_to_color(error, magnitude, valid, dilate=False):

@@ -16,13 +16,13 @@ import cv2
 import numpy as np
 
 from pwoc3d_keras.contract import OCCLUSION_VIEWS
+from pwoc3d_keras.evaluation.kitti import is_outlier
 from pwoc3d_keras.visualization import _checks, layout
 from pwoc3d_keras.visualization.disparity_color import disparity_pair_to_color, known_disparity
 from pwoc3d_keras.visualization.error_maps import (
     disparity_errors,
     error_to_color,
     flow_errors,
-    is_outlier,
     outlier_to_color,
 )
 from pwoc3d_keras.visualization.flow_color import flow_to_color, known_flow

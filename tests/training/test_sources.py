@@ -7,8 +7,8 @@ import pytest
 from pwoc3d_keras.contract import BACKWARD_KEYS, SAMPLE_KEYS, TRAINING_KEYS
 from pwoc3d_keras.data.synthetic.scene import SceneOptions
 from pwoc3d_keras.errors import PWOC3DError
+from pwoc3d_keras.evaluation.scoring import ZERO_ROW, score
 from pwoc3d_keras.training.recipes import RECIPES
-from pwoc3d_keras.training.scoring import ZERO_ROW, score
 from pwoc3d_keras.training.sources import dataset_split, recipe_sources
 
 # The held-out split's published zero-motion figures (docs/training.md, README):

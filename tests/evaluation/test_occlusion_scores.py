@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from pwoc3d_keras.contract import OCCLUSION_VIEWS
-from pwoc3d_keras.training.occlusion_evaluation import (
+from pwoc3d_keras.evaluation.occlusion import (
     OcclusionEvaluator,
     bin_centres,
     format_occlusion_table,

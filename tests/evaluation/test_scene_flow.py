@@ -1,4 +1,4 @@
-"""Tests of `pwoc3d_keras.training.evaluation`: hand-computed frames, agreement with the Keras metrics."""
+"""Tests of `pwoc3d_keras.evaluation.scene_flow`: hand-computed frames, agreement with the Keras metrics."""
 
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from keras import ops
 
-from pwoc3d_keras.training.evaluation import SceneFlowEvaluator, format_table
+from pwoc3d_keras.evaluation.scene_flow import SceneFlowEvaluator, format_table
 from pwoc3d_keras.training.metrics import scene_flow_metrics
 
 pytestmark = pytest.mark.multibackend

@@ -31,7 +31,7 @@ import cv2
 import numpy as np
 
 from pwoc3d_keras.contract import OCCLUSION_VIEWS
-from pwoc3d_keras.training.evaluation import text_table
+from pwoc3d_keras.evaluation.scene_flow import text_table
 
 SCORE_BINS = 4096
 LOG_ODDS_LIMIT = 17.0

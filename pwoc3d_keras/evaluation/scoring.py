@@ -11,9 +11,9 @@ from pwoc3d_keras.contract import (
     PRED_OCCLUSION,
     PRED_SCENE_FLOW,
 )
+from pwoc3d_keras.evaluation.occlusion import OcclusionEvaluator
+from pwoc3d_keras.evaluation.scene_flow import SceneFlowEvaluator
 from pwoc3d_keras.inference.predictor import Predictor
-from pwoc3d_keras.training.evaluation import SceneFlowEvaluator
-from pwoc3d_keras.training.occlusion_evaluation import OcclusionEvaluator
 
 MODEL_ROW = "PWOC-3D"
 ZERO_ROW = "zero motion"
@@ -32,7 +32,7 @@ def score(model, source, limit=None, methods=None, verbose=1):
         verbose: show a progress bar.
 
     Returns:
-        {row name: SceneFlowEvaluator.results()} for `evaluation.format_table`,
+        {row name: SceneFlowEvaluator.results()} for `scene_flow.format_table`,
         "PWOC-3D" first, "zero motion" last. Where the samples carry true
         occlusion masks and the model estimates them, the model's row also
         holds `OcclusionEvaluator.results()` (`format_occlusion_table`).

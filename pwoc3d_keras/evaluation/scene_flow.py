@@ -3,17 +3,17 @@
 The same figures as `pwoc3d_keras.training.metrics`, computed frame by frame
 outside any Keras backend (in float64), for evaluation scripts and reports:
 end-point errors (EPE) of D1 (d0), D2 (d1), Fl (u, v) and SF (the 4-vector),
-and KITTI outlier rates (error > 3 px and > 5 % of the ground-truth magnitude;
-SF: an outlier of any of D1, D2, Fl) over all pixels and, where a foreground
-map is given, over background and foreground. Sums and counts are pooled over
-all pixels of all frames, as the KITTI devkit does.
+and KITTI outlier rates (`pwoc3d_keras.evaluation.kitti`) over all pixels
+and, where a foreground map is given, over background and foreground. Sums
+and counts are pooled over all pixels of all frames, as the KITTI devkit does.
 """
 
 import math
 
 import numpy as np
 
-from pwoc3d_keras.constants import KITTI_COMPONENTS, OUTLIER_FRACTION, OUTLIER_PIXELS
+from pwoc3d_keras.constants import KITTI_COMPONENTS
+from pwoc3d_keras.evaluation.kitti import component_errors, outliers
 
 _EPE_COLUMNS = tuple((f"epe_{c.lower()}", f"EPE {c}") for c in KITTI_COMPONENTS)
 _OUTLIER_COLUMNS = tuple(
@@ -26,24 +26,6 @@ _OUTLIER_COLUMNS = tuple(
 def _check(name, array, shape):
     if array.shape != shape:
         raise ValueError(f"{name} must have shape {shape}; got {array.shape}")
-
-
-def _per_pixel(gt, valid, prediction):
-    """Per component: (error, outlier flag, validity), each (height, width)."""
-    error = gt - prediction
-    flow_error = np.linalg.norm(error[..., 0:2], axis=-1)
-    components = {
-        "D1": (np.abs(error[..., 2]), np.abs(gt[..., 2]), valid[..., 2] > 0),
-        "D2": (np.abs(error[..., 3]), np.abs(gt[..., 3]), valid[..., 3] > 0),
-        "Fl": (flow_error, np.linalg.norm(gt[..., 0:2], axis=-1), (valid[..., 0] > 0) & (valid[..., 1] > 0)),
-    }
-    result = {
-        c: (e, (e > OUTLIER_PIXELS) & (e > OUTLIER_FRACTION * magnitude), v)
-        for c, (e, magnitude, v) in components.items()
-    }
-    any_outlier = result["D1"][1] | result["D2"][1] | result["Fl"][1]
-    result["SF"] = (np.linalg.norm(error, axis=-1), any_outlier, np.all(valid > 0, axis=-1))
-    return result
 
 
 class SceneFlowEvaluator:
@@ -83,15 +65,17 @@ class SceneFlowEvaluator:
         regions = {"": np.ones(gt.shape[:2], bool)}
         if foreground is not None:
             regions.update({"_bg": foreground <= 0.5, "_fg": foreground > 0.5})
-        for component, (error, outlier, valid_pixels) in _per_pixel(gt, valid, prediction).items():
+        errors = component_errors(gt, valid, prediction)
+        for component, (error, _, valid_pixels) in errors.items():
             name = component.lower()
+            outlier = outliers(errors, component)
             self._add(f"epe_{name}", error, valid_pixels)
             for suffix, region in regions.items():
                 self._add(f"outliers_{name}{suffix}", 100.0 * outlier, valid_pixels & region)
         self.num_frames += 1
 
     def results(self):
-        """Dict of metric name (as `metrics.scene_flow_metrics`) -> mean; NaN where no pixel was valid."""
+        """Dict of metric name (as `training.metrics.scene_flow_metrics`) -> mean; NaN where no pixel was valid."""
         return {key: total / count if count else math.nan for key, (total, count) in self._sums.items()}
 
 

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from pwoc3d_keras.contract import GT_OCCLUSION, OCCLUSION_VIEWS
-from pwoc3d_keras.models import PWOC3D, PWOC3DConfig
-from pwoc3d_keras.training.opencv_baseline import OPENCV_ROW, opencv_scene_flow
-from pwoc3d_keras.training.scoring import MODEL_ROW, ZERO_ROW, score
+from pwoc3d_keras.evaluation.opencv_baseline import OPENCV_ROW, opencv_scene_flow
+from pwoc3d_keras.evaluation.scoring import MODEL_ROW, ZERO_ROW, score
+from small_networks import small_model
 from pwoc3d_keras.training.sources import dataset_split
 
 pytestmark = pytest.mark.multibackend
@@ -19,7 +19,7 @@ def scenes():
 
 def test_a_fresh_full_model_scores_chance_occlusion(scenes):
     """Its masks are one constant (sigmoid(2)), so each mask's AUC is 1/2 and its best F1 predicts all occluded."""
-    results = score(PWOC3D(PWOC3DConfig(variant="full")), scenes, verbose=0)
+    results = score(small_model("full"), scenes, verbose=0)
     ours = results[MODEL_ROW]
     for index, view in enumerate(OCCLUSION_VIEWS):
         occluded = np.mean([np.mean(scenes[i][GT_OCCLUSION][..., index] <= 0.5) for i in range(len(scenes))])
@@ -29,7 +29,7 @@ def test_a_fresh_full_model_scores_chance_occlusion(scenes):
 
 
 def test_models_without_masks_and_other_methods_have_no_occlusion_figures(scenes):
-    results = score(PWOC3D(PWOC3DConfig(variant="basic")), scenes, methods={OPENCV_ROW: opencv_scene_flow},
+    results = score(small_model("basic"), scenes, methods={OPENCV_ROW: opencv_scene_flow},
                     verbose=0)
     assert list(results) == [MODEL_ROW, OPENCV_ROW, ZERO_ROW]
     assert not any(key.startswith("occlusion") for row in results.values() for key in row)
