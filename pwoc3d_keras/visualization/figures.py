@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from pwoc3d_keras.contract import OCCLUSION_VIEWS
-from pwoc3d_keras.evaluation.kitti import is_outlier
+from pwoc3d_keras.evaluation.kitti import outliers
 from pwoc3d_keras.visualization import _checks, layout
 from pwoc3d_keras.visualization.disparity_color import disparity_pair_to_color, known_disparity
 from pwoc3d_keras.visualization.error_maps import (
@@ -150,20 +150,20 @@ def _error_panels(scene_flow, ground_truth, valid):
     ground_truth = _checks.field(ground_truth, "ground_truth", channels=4)
     _checks.same_grid("ground_truth", ground_truth.shape, "scene_flow", scene_flow.shape)
     valid = _ground_truth_validity(ground_truth, valid)
+    # Keyed as `evaluation.kitti.component_errors`, whose SF rule combines them.
     errors = {
-        "flow": flow_errors(scene_flow[..., :2], ground_truth[..., :2], valid[..., 0] & valid[..., 1]),
-        "d0": disparity_errors(scene_flow[..., 2], ground_truth[..., 2], valid[..., 2]),
-        "d1": disparity_errors(scene_flow[..., 3], ground_truth[..., 3], valid[..., 3]),
+        "Fl": flow_errors(scene_flow[..., :2], ground_truth[..., :2], valid[..., 0] & valid[..., 1]),
+        "D1": disparity_errors(scene_flow[..., 2], ground_truth[..., 2], valid[..., 2]),
+        "D2": disparity_errors(scene_flow[..., 3], ground_truth[..., 3], valid[..., 3]),
     }
-    labels = {"flow": ("flow", "Fl"), "d0": ("d0", "D1"), "d1": ("d1", "D2")}
+    names = {"Fl": "flow", "D1": "d0", "D2": "d1"}
     panels = {}
-    for key, (error, magnitude, mask) in errors.items():
-        name, metric = labels[key]
-        rate = _percent(is_outlier(error, magnitude), mask)
-        panels[f"error_{key}"] = Panel(
-            f"{name} error, {metric} {rate}", error_to_color(error, magnitude, mask, dilate=True)
+    for component, (error, magnitude, mask) in errors.items():
+        rate = _percent(outliers(errors, component), mask)
+        panels[f"error_{names[component]}"] = Panel(
+            f"{names[component]} error, {component} {rate}", error_to_color(error, magnitude, mask, dilate=True)
         )
-    outlier = np.any([is_outlier(error, magnitude) for error, magnitude, _ in errors.values()], axis=0)
+    outlier = outliers(errors, "SF")
     all_valid = np.all([mask for _, _, mask in errors.values()], axis=0)
     panels["outliers"] = Panel(
         f"scene flow outliers, SF {_percent(outlier, all_valid)}", outlier_to_color(outlier, all_valid, dilate=True)
