@@ -53,12 +53,12 @@ def main():
     print(describe())
 
     from line_plot import save_line_plot
-    from pwoc3d_keras.training.evaluation import format_table, text_table
     from pwoc3d_keras.contract import OCCLUSION_VIEWS
-    from pwoc3d_keras.training.occlusion_evaluation import format_occlusion_table
-    from pwoc3d_keras.training.opencv_baseline import OPENCV_ROW, opencv_scene_flow
+    from pwoc3d_keras.evaluation.occlusion import format_occlusion_table
+    from pwoc3d_keras.evaluation.opencv_baseline import OPENCV_ROW, opencv_scene_flow
+    from pwoc3d_keras.evaluation.scene_flow import format_table, text_table
+    from pwoc3d_keras.evaluation.scoring import MODEL_ROW, ZERO_ROW, score
     from pwoc3d_keras.training.recipes import get_recipe
-    from pwoc3d_keras.training.scoring import MODEL_ROW, ZERO_ROW, score
     from pwoc3d_keras.training.sources import recipe_sources
     from pwoc3d_keras.training.threads import set_intra_op_threads
     from pwoc3d_keras.training.trainer import train
@@ -75,8 +75,9 @@ def main():
         for minutes in args.minutes:
             folder = os.path.join(args.output, f"{variant}_{minutes:g}min")
             print(f"\n== {VARIANT_ROWS[variant]} ({variant}), {minutes:g} minutes: {folder}")
-            model, _ = train("synthetic", folder, variant=variant, time_budget=minutes * 60.0, seed=args.seed,
-                             verbose=2)
+            # Not evaluate: the baseline, which the run's own report would score again, is scored once above.
+            model = train("synthetic", folder, variant=variant, time_budget=minutes * 60.0, seed=args.seed,
+                          verbose=2, evaluate=False).model
             results = score(model, val_source, verbose=0)
             ours = results[MODEL_ROW]
             print(format_table({MODEL_ROW: ours, OPENCV_ROW: references[OPENCV_ROW], ZERO_ROW: references[ZERO_ROW]}))

@@ -7,7 +7,6 @@ from pwoc3d_keras.cli import EXIT_OK, add_precision_argument
 from pwoc3d_keras.constants import PRECISIONS
 
 DEFAULT_RECIPE = "synthetic"
-PICTURE_FOLDER = "pictures"
 
 
 def add_parser(subparsers):
@@ -68,60 +67,20 @@ def _budget_seconds(args, recipe):
     return minutes * 60.0 if minutes else None
 
 
-def _save_pictures(model, sample, folder):
-    from pwoc3d_keras.contract import GT_SCENE_FLOW, GT_VALID, PRED_OCCLUSION, PRED_SCENE_FLOW
-    from pwoc3d_keras.inference.predictor import Predictor
-    from pwoc3d_keras.visualization import save_visualization
-
-    result = Predictor(model).predict_batch([sample])[0]
-    return save_visualization(folder, "val_000", sample, result[PRED_SCENE_FLOW],
-                              occlusion=result.get(PRED_OCCLUSION), ground_truth=sample[GT_SCENE_FLOW],
-                              valid=sample[GT_VALID])
-
-
 def run(args):
-    from pwoc3d_keras.io.atomic import atomic_open
-    from pwoc3d_keras.training.callbacks import BEST_WEIGHTS, TRAINING_LOG, tensorboard_available
-    from pwoc3d_keras.training.evaluation import format_table
-    from pwoc3d_keras.training.occlusion_evaluation import format_occlusion_table
-    from pwoc3d_keras.training.opencv_baseline import OPENCV_ROW, opencv_scene_flow
-    from pwoc3d_keras.training.recipes import get_recipe
-    from pwoc3d_keras.training.scoring import score
-    from pwoc3d_keras.training.sources import recipe_sources
     from pwoc3d_keras.training.distribution import make_distribution
-    from pwoc3d_keras.training.trainer import process_local_copy, train
+    from pwoc3d_keras.training.recipes import get_recipe
+    from pwoc3d_keras.training.trainer import train
 
     distribution = make_distribution(args.distribute)
     recipe = get_recipe(args.recipe)
-    output = args.output or os.path.join("runs", recipe.name)
-    model, _ = train(
-        recipe=recipe.name, output_dir=output, data_root=args.data_root, variant=args.variant,
-        weights=args.weights, epochs=args.epochs, steps_per_epoch=args.steps_per_epoch,
+    report = train(
+        recipe=recipe.name, output_dir=args.output or os.path.join("runs", recipe.name), data_root=args.data_root,
+        variant=args.variant, weights=args.weights, epochs=args.epochs, steps_per_epoch=args.steps_per_epoch,
         batch_size=args.batch_size, loss=args.loss, staged=args.staged,
         time_budget=_budget_seconds(args, recipe), seed=args.seed, dtype_policy=PRECISIONS[args.precision],
         distribute=distribution,
     )
-    if not distribution.is_chief:
-        return EXIT_OK
-    if distribution.processes > 1:
-        model = process_local_copy(model)
-    _, val_source = recipe_sources(recipe, args.data_root, args.seed)
-    print(f"\nscoring the trained model on the {recipe.name} validation split ({len(val_source)} frames)")
-    # On the synthetic scenes, which have no published results, the classical
-    # baseline shows what a good table looks like.
-    baseline = {OPENCV_ROW: opencv_scene_flow} if recipe.dataset == "synthetic" else None
-    results = score(model, val_source, methods=baseline)
-    table = "\n\n".join(part for part in (format_table(results), format_occlusion_table(results)) if part)
-    print(table)
-    results_file = os.path.join(output, "results.txt")
-    with atomic_open(results_file, "w") as f:
-        f.write(table + "\n")
-    pictures = _save_pictures(model, val_source[0], os.path.join(output, PICTURE_FOLDER))
-    print(f"\nresults table:  {results_file}")
-    print(f"best weights:   {os.path.join(output, BEST_WEIGHTS)}")
-    print(f"training log:   {os.path.join(output, TRAINING_LOG)}")
-    if tensorboard_available():
-        print(f"TensorBoard:    tensorboard --logdir {os.path.join(output, 'logs')}")
-    print(f"pictures:       {pictures[-1]} and {len(pictures) - 1} more in {os.path.dirname(pictures[-1])}")
-    print(f"resume/extend:  rerun with --output {output}")
+    if report.table is not None:
+        print("\n" + report.summary())
     return EXIT_OK

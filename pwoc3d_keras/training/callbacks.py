@@ -8,6 +8,9 @@ Layout of a run's output folder:
     best.json             that epoch, the monitor and its value
     training_log.csv      one row per epoch (kept across resumed runs)
     logs/                 TensorBoard (where the `tensorboard` package is installed)
+
+The progress bar (`ProgressBar`) shows the loss, EPE SF and SF outlier rate;
+the CSV log and TensorBoard keep every metric.
 """
 
 import csv
@@ -35,6 +38,8 @@ BEST_WEIGHTS = "best.weights.h5"
 BEST_RECORD = "best.json"
 TRAINING_LOG = "training_log.csv"
 BACKUP_FOLDER = "backup"
+# What the progress bar shows of the ~20 logged values (and their "val_" twins).
+PROGRESS_METRICS = ("loss", f"{PRED_SCENE_FLOW}_epe_sf", f"{PRED_SCENE_FLOW}_outliers_sf")
 _logger = logging.getLogger(__name__)
 
 
@@ -214,6 +219,23 @@ def save_network_weights(model, path):
 def tensorboard_available():
     """Whether the `tensorboard` package, which Keras' TensorBoard callback needs, is installed."""
     return importlib.util.find_spec("tensorboard") is not None
+
+
+class ProgressBar(keras.callbacks.ProgbarLogger):
+    """Keras' progress bar showing `PROGRESS_METRICS` only: all twenty would take ~900 characters a line."""
+
+    @staticmethod
+    def _shown(logs):
+        return {key: value for key, value in (logs or {}).items() if key.removeprefix("val_") in PROGRESS_METRICS}
+
+    def on_train_batch_end(self, batch, logs=None):
+        super().on_train_batch_end(batch, self._shown(logs))
+
+    def on_test_batch_end(self, batch, logs=None):
+        super().on_test_batch_end(batch, self._shown(logs))
+
+    def on_epoch_end(self, epoch, logs=None):
+        super().on_epoch_end(epoch, self._shown(logs))
 
 
 def training_callbacks(output_dir, time_budget=None, monitor=BEST_MONITOR, is_chief=True):

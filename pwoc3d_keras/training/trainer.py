@@ -4,7 +4,9 @@
 Adam with the recipe's learning-rate schedule, its loss and the KITTI metrics on
 "scene_flow", and runs `model.fit` with the callbacks of `callbacks.py`; the
 output folder then holds the backup (a rerun resumes at the next unfinished
-epoch), the best weights, a CSV log and TensorBoard logs.
+epoch), the best weights, a CSV log and TensorBoard logs. Last, the trained
+model is scored on the validation split and pictured (`report.write_report`):
+`train` returns that `TrainingReport`, which `pwoc3d train` prints.
 
 Staged start (`staged=True`, or the recipe's `staged`), the authors' advice
 for training from scratch: the occlusion estimator is unstable on the weak
@@ -32,12 +34,13 @@ from pwoc3d_keras.contract import PRED_SCENE_FLOW
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.io.atomic import check_output_folder
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, load_pwoc3d
-from pwoc3d_keras.training.callbacks import TimeBudget, training_callbacks
+from pwoc3d_keras.training.callbacks import ProgressBar, TimeBudget, training_callbacks
 from pwoc3d_keras.training.distribution import Distribution, make_distribution
 from pwoc3d_keras.training.losses import FineTuningLoss, multiscale_loss
 from pwoc3d_keras.training.metrics import scene_flow_metrics
 from pwoc3d_keras.training.pipeline import make_dataset
 from pwoc3d_keras.training.recipes import FINE_TUNING_LOSS, TrainingRecipe, get_recipe
+from pwoc3d_keras.training.report import TrainingReport, write_report
 from pwoc3d_keras.training.sources import recipe_sources
 from pwoc3d_keras.training.staging import copy_shared_weights
 from pwoc3d_keras.training.threads import set_intra_op_threads
@@ -47,15 +50,15 @@ STAGE_ONE_FOLDER = "stage_fpn"
 _RECIPE_OWNED_LAYERS = ("preprocessing",)
 
 
-def build_model(variant, mean_pixel, weights=None, dtype_policy=None):
+def build_model(variant, mean_pixel, weights=None, dtype_policy=None, width=1.0):
     """A PWOC-3D `variant` with `mean_pixel`, starting from `weights` if given.
 
     `weights` is anything `load_pwoc3d` reads; its variant may differ from
     `variant` (e.g. "fpn" weights into a "full" model): every layer the two
     share is copied, the rest keeps its initialisation. The mean pixel stays
-    `mean_pixel`. `dtype_policy` as `PWOC3DConfig.dtype_policy`.
+    `mean_pixel`. `dtype_policy` and `width` as in `PWOC3DConfig`.
     """
-    model = PWOC3D(PWOC3DConfig(variant=variant, mean_pixel=mean_pixel, dtype_policy=dtype_policy))
+    model = PWOC3D(PWOC3DConfig(variant=variant, mean_pixel=mean_pixel, dtype_policy=dtype_policy, width=width))
     if weights is not None:
         copy_shared_weights(load_pwoc3d(weights), model, skip=_RECIPE_OWNED_LAYERS)
     return model
@@ -167,14 +170,18 @@ def _fit_stage(model, run, output_dir, epochs, initial_epoch, stage_budget=None)
     compile_for_recipe(model, run.recipe, run.steps_per_epoch, initial_epoch * run.steps_per_epoch,
                        run.jit_compile, run.run_eagerly)
     budget = [b for b in (run.budget, stage_budget) if b is not None]
+    # Keras adds its own bar, of every metric, unless the list holds one.
+    progress = [ProgressBar()] if run.verbose else []
     return model.fit(
         train_data,
         epochs=epochs,
         initial_epoch=initial_epoch,
         steps_per_epoch=run.steps_per_epoch,
         validation_data=val_data,
-        callbacks=training_callbacks(output_dir, is_chief=chief) + budget + list(run.callbacks),
+        callbacks=training_callbacks(output_dir, is_chief=chief) + budget + progress + list(run.callbacks),
         verbose=run.verbose,
+        # The dataset shuffles itself; Keras warns that it ignores its own shuffle.
+        shuffle=False,
     )
 
 
@@ -227,6 +234,8 @@ def train(
     run_eagerly=False,
     dtype_policy=None,
     distribute="none",
+    width=1.0,
+    evaluate=True,
 ):
     """Train PWOC-3D with a recipe; resume if `output_dir` holds a backup.
 
@@ -258,10 +267,14 @@ def train(
         distribute: one of `constants.DISTRIBUTIONS`, or a `Distribution`
             made by `make_distribution`; the batch size is then the global
             batch. Only the chief process writes `output_dir`.
+        width: `PWOC3DConfig.width` of the network (1.0, the paper's, for
+            the authors' weights).
+        evaluate: score the trained model on the validation split and write
+            `results.txt` and pictures (the chief only; `report.write_report`).
 
     Returns:
-        (model, history): the trained model (the "fpn" one if a staged run's
-        budget ran out in its first stage) and the `History` of its last fit.
+        The run's `report.TrainingReport`: the model, the history of its last
+        fit and, with `evaluate`, the scores, the table and the pictures.
 
     Raises:
         PWOC3DError: an unknown recipe, variant, loss or distribution, a
@@ -293,13 +306,18 @@ def train(
         distribution=distribution,
     )
     with distribution.scope():
-        return _train_stages(run, output_dir, variant, staged, weights, dtype_policy)
+        model, history = _train_stages(run, output_dir, variant, staged, weights, dtype_policy, width)
+    if not (evaluate and distribution.is_chief):
+        return TrainingReport(model, history, output_dir)
+    if distribution.processes > 1:
+        model = process_local_copy(model)
+    return write_report(model, history, recipe, val_source, output_dir, verbose=1 if verbose else 0)
 
 
-def _train_stages(run, output_dir, variant, staged, weights, dtype_policy):
+def _train_stages(run, output_dir, variant, staged, weights, dtype_policy, width):
     recipe = run.recipe
     first_epoch = 0
-    model = build_model("fpn" if staged else variant, recipe.mean_pixel, weights, dtype_policy)
+    model = build_model("fpn" if staged else variant, recipe.mean_pixel, weights, dtype_policy, width)
     if staged:
         first_epoch = recipe.stage_one_epochs or recipe.epochs // 2
         # The first stage's own deadline keeps time for the second, so a slow
@@ -311,7 +329,7 @@ def _train_stages(run, output_dir, variant, staged, weights, dtype_policy):
                              stage_budget=stage_budget)
         if run.budget is not None and run.budget.stopped:
             return model, history
-        full = build_model("full", recipe.mean_pixel, dtype_policy=dtype_policy)
+        full = build_model("full", recipe.mean_pixel, dtype_policy=dtype_policy, width=width)
         copy_shared_weights(model, full)
         model = full
     history = _fit_stage(model, run, output_dir, recipe.epochs, initial_epoch=first_epoch)

@@ -9,13 +9,13 @@ import pytest
 
 from pwoc3d_keras.constants import MEAN_PIXELS
 from pwoc3d_keras.errors import CheckpointError, PWOC3DError
-from pwoc3d_keras.models import PWOC3D, PWOC3DConfig
 from pwoc3d_keras.training import callbacks as run_callbacks
 from pwoc3d_keras.training.pipeline import make_dataset
 from pwoc3d_keras.training.recipes import get_recipe
 from pwoc3d_keras.training.sources import dataset_split
 from pwoc3d_keras.training.staging import copy_shared_weights
 from pwoc3d_keras.training.trainer import STAGE_ONE_FOLDER, build_model, compile_for_recipe, train
+from small_networks import SMALL_WIDTH, small_model
 
 pytestmark = pytest.mark.multibackend
 
@@ -35,10 +35,11 @@ def _assert_layers_equal(actual, expected, skip=()):
                 np.testing.assert_array_equal(a, b, err_msg=name)
 
 
+@pytest.mark.large
 def test_fit_steps_lower_the_loss():
     """Ten compiled steps on one fixed batch at a high rate overfit it."""
     recipe = get_recipe("synthetic", learning_rates=(1e-3,), boundary_epochs=(), schedule="piecewise")
-    model = PWOC3D(PWOC3DConfig(variant="full"))
+    model = small_model("full")
     source = dataset_split("synthetic", "train", synthetic_shape=(1, 64, 64))
     inputs, targets = next(iter(make_dataset(source, output_keys=list(model.output))))
     compile_for_recipe(model, recipe, steps_per_epoch=1)
@@ -54,7 +55,7 @@ def test_the_recipe_chooses_adamw_its_decay_clipping_and_schedule():
     recipe = get_recipe("synthetic", optimizer="adamw", weight_decay=1e-4, clipnorm=1.0, schedule="warmup_cosine",
                         learning_rates=(1e-3, 1e-5), boundary_epochs=(1,), epochs=4, steps_per_epoch=5,
                         stage_one_epochs=None)
-    model = PWOC3D(PWOC3DConfig(variant="basic"))
+    model = small_model("basic")
     compile_for_recipe(model, recipe, steps_per_epoch=5)
     optimizer = model.optimizer
     assert isinstance(optimizer, keras.optimizers.AdamW)
@@ -119,17 +120,20 @@ def _log_epochs(output_dir):
 
 
 def test_interrupted_run_resumes_at_the_next_epoch(tmp_path):
-    common = dict(recipe=TINY, output_dir=str(tmp_path), variant="basic", verbose=0, run_eagerly=True)
+    common = dict(recipe=TINY, output_dir=str(tmp_path), variant="basic", verbose=0, run_eagerly=True,
+                  width=SMALL_WIDTH, evaluate=False)
     crash = _FailAfterEpoch(1)
     with pytest.raises(RuntimeError, match="simulated crash"):
         train(epochs=3, callbacks=[crash], **common)
     assert _log_epochs(tmp_path) == [0, 1]
-    first = _layer_weights(build_model("basic", TINY.mean_pixel, tmp_path / run_callbacks.BEST_WEIGHTS))
+    first = _layer_weights(build_model("basic", TINY.mean_pixel, tmp_path / run_callbacks.BEST_WEIGHTS,
+                                       width=SMALL_WIDTH))
     # Two finished epochs of one step: the state the backup was written from.
     assert dict(crash.state[1])["iteration"] == 2
 
     recorder, start = _EpochRecorder(), _StateAtStart()
-    model, history = train(epochs=3, callbacks=[recorder, start], **common)
+    report = train(epochs=3, callbacks=[recorder, start], **common)
+    model, history = report.model, report.history
     # The rerun builds a fresh model and optimizer: this state can only have come from the backup.
     _assert_states_equal(start.state, crash.state)
     assert recorder.epochs == [2]
@@ -142,7 +146,7 @@ def test_interrupted_run_resumes_at_the_next_epoch(tmp_path):
 
 
 def test_copy_shared_weights_moves_every_shared_layer_exactly():
-    fpn, full = PWOC3D(PWOC3DConfig(variant="fpn")), PWOC3D(PWOC3DConfig(variant="full"))
+    fpn, full = small_model("fpn"), small_model("full")
     before = _layer_weights(full)
     copied = copy_shared_weights(fpn, full)
     source, target = _layer_weights(fpn), _layer_weights(full)
@@ -155,16 +159,16 @@ def test_copy_shared_weights_moves_every_shared_layer_exactly():
 
 
 def test_copy_refuses_layers_of_another_shape():
-    narrow = PWOC3D(PWOC3DConfig(variant="fpn", search_range=2))
+    narrow = small_model("fpn", search_range=2)
     with pytest.raises(CheckpointError, match="scene_flow_estimator_6"):
-        copy_shared_weights(narrow, PWOC3D(PWOC3DConfig(variant="fpn")))
+        copy_shared_weights(narrow, small_model("fpn"))
 
 
 def test_weights_of_another_variant_seed_a_model_and_keep_its_mean_pixel(tmp_path):
-    fpn = PWOC3D(PWOC3DConfig(variant="fpn", mean_pixel=MEAN_PIXELS["flyingthings3d"]))
+    fpn = small_model("fpn", mean_pixel=MEAN_PIXELS["flyingthings3d"])
     path = tmp_path / "fpn.weights.h5"
     run_callbacks.save_network_weights(fpn, path)
-    full = _layer_weights(build_model("full", MEAN_PIXELS["kitti"], path))
+    full = _layer_weights(build_model("full", MEAN_PIXELS["kitti"], path, width=SMALL_WIDTH))
     np.testing.assert_allclose(full["preprocessing"][0], MEAN_PIXELS["kitti"], rtol=1e-6)
     _assert_layers_equal(full, _layer_weights(fpn), skip=("preprocessing",))
 
@@ -206,8 +210,8 @@ def test_the_recipe_decides_staging_and_its_length_follows_the_budget():
 def test_a_staged_run_out_of_its_first_share_still_trains_the_full_model(tmp_path):
     recipe = dataclasses.replace(TINY, epochs=3, stage_one_epochs=2, stage_one_time_share=1e-6, boundary_epochs=(0,))
     # The recipe's own budget: a sized recipe is stretched to any other.
-    model, _ = train(recipe=recipe, output_dir=str(tmp_path), variant="full",
-                     time_budget=60.0 * recipe.time_budget_minutes, verbose=0, run_eagerly=True)
+    model = train(recipe=recipe, output_dir=str(tmp_path), variant="full", width=SMALL_WIDTH,
+                  time_budget=60.0 * recipe.time_budget_minutes, verbose=0, run_eagerly=True, evaluate=False).model
     assert model.pwoc3d_config.variant == "full"
     # The fpn stage stopped after its first epoch's one step; the full stage ran its epoch.
     assert _log_epochs(tmp_path / STAGE_ONE_FOLDER) == [0]
