@@ -3,6 +3,13 @@
 The Keras backend is chosen per test process through `KERAS_BACKEND`
 (`tests/run_all_backends.sh` runs the suite once per backend); TensorFlow is the
 default so that a bare `pytest` works.
+
+Tiers, as keras-hub has them: a bare `pytest` runs the default tier (small
+networks, small images, in-process CLIs); `--run-large` adds the tests marked
+`large` (full-size networks, parity with the authors' outputs, exports,
+subprocess CLIs, kills and full disks), `--run-extra-large` adds those marked
+`extra_large` (several processes, whole CLI training runs) and the large
+ones. Select one tier alone with `-m large` or `-m extra_large`.
 """
 
 import os
@@ -22,6 +29,26 @@ import pytest  # noqa: E402
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent / "models"))
 
 import recipe  # noqa: E402
+
+
+TIERS = {"large": "--run-large", "extra_large": "--run-extra-large"}
+
+
+def pytest_addoption(parser):
+    parser.addoption("--run-large", action="store_true", default=False,
+                     help="also run the tests marked large (full-size networks, exports, subprocesses)")
+    parser.addoption("--run-extra-large", action="store_true", default=False,
+                     help="also run the tests marked extra_large (several processes, whole training runs) "
+                          "and those marked large")
+
+
+def pytest_collection_modifyitems(config, items):
+    extra_large = config.getoption("--run-extra-large")
+    enabled = {"large": extra_large or config.getoption("--run-large"), "extra_large": extra_large}
+    for item in items:
+        for tier, option in TIERS.items():
+            if tier in item.keywords and not enabled[tier]:
+                item.add_marker(pytest.mark.skip(reason=f"{tier} tier: run with {option}"))
 
 
 # What the `full_disk` folder holds before writes fail.

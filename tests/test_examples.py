@@ -6,7 +6,7 @@ import pathlib
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.multibackend
+pytestmark = [pytest.mark.multibackend, pytest.mark.large]
 
 EXAMPLE = pathlib.Path(__file__).resolve().parents[1] / "examples" / "scene_flow_head.py"
 
@@ -23,9 +23,9 @@ def example():
 def trained(example, tmp_path_factory):
     import keras
 
-    from pwoc3d_keras.models import PWOC3DConfig
+    from small_networks import small_config
 
-    model = example.build_moving_object_model(PWOC3DConfig(variant="basic"), trainable_pwoc3d=False)
+    model = example.build_moving_object_model(small_config("basic"), trainable_pwoc3d=False)
     inputs, targets = example.synthetic_batch(2, 64, 64)
     head_weights = [keras.ops.convert_to_numpy(w) for w in model.trainable_weights]
     history = example.train(model, inputs, targets, steps=2)

@@ -16,17 +16,17 @@ import pytest
 from pwoc3d_keras.cli import main
 from pwoc3d_keras.io.atomic import TEMPORARY_PREFIX
 from pwoc3d_keras.io.flo import write_flo
-from pwoc3d_keras.models import PWOC3D, PWOC3DConfig
 from pwoc3d_keras.training.callbacks import save_network_weights
+from small_networks import small_model
 
 pytestmark = pytest.mark.multibackend
 
 
 @pytest.fixture(scope="module")
 def weights(tmp_path_factory):
-    """Random-init weights of the smallest variant."""
+    """Random-init weights of a small network (tests/small_networks.py)."""
     path = tmp_path_factory.mktemp("weights") / "basic.weights.h5"
-    save_network_weights(PWOC3D(PWOC3DConfig(variant="basic")), path)
+    save_network_weights(small_model("basic"), path)
     return path
 
 
@@ -122,6 +122,7 @@ def test_a_flo_given_to_visualize_is_called_a_flo(tmp_path, capsys):
                                        f"a .flo (u, v), not a .sfl (u, v, d0, d1)\n")
 
 
+@pytest.mark.large
 def test_a_full_disk_exits_1_naming_the_file_and_leaves_nothing(tmp_path, full_disk, weights):
     """Convert and export onto a full disk, then export onto free space; the child's umask is 022."""
     disk, preexec_fn = full_disk
@@ -147,6 +148,7 @@ def test_a_full_disk_exits_1_naming_the_file_and_leaves_nothing(tmp_path, full_d
     assert stat.S_IMODE(os.stat(free / "model.keras").st_mode) == 0o644
 
 
+@pytest.mark.large
 def test_a_killed_export_leaves_temporaries_the_next_export_removes(tmp_path, weights):
     models = tmp_path / "models"
     code = textwrap.dedent(f"""

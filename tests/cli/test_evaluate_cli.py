@@ -3,13 +3,13 @@
 import pytest
 
 from pwoc3d_keras.cli import main
-from pwoc3d_keras.models import PWOC3D, PWOC3DConfig
+from small_networks import small_model
 
 
 @pytest.fixture(scope="module")
 def weights(tmp_path_factory):
     path = tmp_path_factory.mktemp("weights") / "basic.weights.h5"
-    PWOC3D(PWOC3DConfig(variant="basic")).save_weights(path)
+    small_model("basic").save_weights(path)
     return str(path)
 
 

@@ -7,6 +7,8 @@ import pytest
 from pwoc3d_keras.cli import main
 from pwoc3d_keras.models import load_pwoc3d
 
+pytestmark = pytest.mark.large
+
 
 @pytest.fixture(scope="module")
 def prefix(recipe_checkpoint):

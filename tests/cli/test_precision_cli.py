@@ -31,6 +31,7 @@ def test_an_unknown_precision_is_a_usage_error(command, capsys):
     assert "invalid choice: 'mixed_bfloat16'" in capsys.readouterr().err
 
 
+@pytest.mark.large
 def test_bfloat16_onnx_is_refused_before_anything_is_written(recipe_checkpoint, tmp_path, capsys):
     output = tmp_path / "pwoc3d.onnx"
     assert main(["export", recipe_checkpoint("occ"), "-o", str(output), "--format", "onnx",
@@ -40,6 +41,7 @@ def test_bfloat16_onnx_is_refused_before_anything_is_written(recipe_checkpoint, 
     assert os.listdir(tmp_path) == []
 
 
+@pytest.mark.large
 def test_a_keras_export_keeps_the_precision(recipe_checkpoint, tmp_path):
     output = tmp_path / "pwoc3d.keras"
     assert main(["export", recipe_checkpoint("noocc"), "-o", str(output), "--format", "keras",

@@ -70,6 +70,7 @@ def _tree(folder):
     return sorted(str(p.relative_to(folder)) for p in pathlib.Path(folder).rglob("*") if p.is_file())
 
 
+@pytest.mark.large
 def test_sequence_to_sfl_pictures_ply_and_kitti_submission(tmp_path, sequence, checkpoint, shared_model):
     out, sub = tmp_path / "out", tmp_path / "sub"
     argv = ["predict", checkpoint, str(sequence), "-o", str(out), "--batch-size", "2", "--visualize",
@@ -95,6 +96,7 @@ def test_sequence_to_sfl_pictures_ply_and_kitti_submission(tmp_path, sequence, c
     assert _tree(out) == sorted(before)
 
 
+@pytest.mark.large
 def test_a_later_failure_keeps_earlier_samples_and_removes_its_own(tmp_path, sequence, checkpoint, shared_model,
                                                                     monkeypatch, capsys):
     import pwoc3d_keras.inference.outputs as outputs
@@ -144,6 +146,7 @@ def test_missing_weights_exit_2_before_any_output(tmp_path, sequence, capsys):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.large
 def test_console_script_on_four_files(tmp_path, sequence, checkpoint):
     script = pathlib.Path(sys.executable).with_name("pwoc3d")
     files = [sequence / side / frame for frame in FRAMES[:2] for side in ("left", "right")]
@@ -162,11 +165,11 @@ KITTI_SIZES = {"000000": (375, 1242), "000001": (370, 1224)}
 
 @pytest.fixture(scope="module")
 def small_model_file(tmp_path_factory):
-    """A randomly initialised PWOC-3D kept small (no feature pyramid, search radius 1), saved as `.keras`."""
-    from pwoc3d_keras.models import PWOC3D, PWOC3DConfig
+    """A randomly initialised PWOC-3D kept small (narrow, no feature pyramid, search radius 1), saved as `.keras`."""
+    from small_networks import small_model
 
     path = tmp_path_factory.mktemp("small_model") / "basic.keras"
-    PWOC3D(PWOC3DConfig(variant="basic", search_range=1)).save(path)
+    small_model("basic", search_range=1).save(path)
     return path
 
 

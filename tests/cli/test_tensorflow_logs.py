@@ -23,6 +23,7 @@ def _weights_list_stderr(**env):
     return result.stderr
 
 
+@pytest.mark.large
 def test_a_command_prints_no_start_up_lines():
     asked = _weights_list_stderr(TF_CPP_MIN_LOG_LEVEL="0")
     if not any(marker in asked for marker in START_UP_MARKERS):

@@ -8,7 +8,7 @@ from pwoc3d_keras.export import export_pwoc3d
 from pwoc3d_keras.models import load_pwoc3d
 from export_checks import random_images
 
-pytestmark = pytest.mark.multibackend
+pytestmark = [pytest.mark.multibackend, pytest.mark.large]
 
 
 def test_keras_round_trip(checkpoint, tmp_path):

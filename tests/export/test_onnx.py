@@ -10,6 +10,8 @@ from pwoc3d_keras.export import export_pwoc3d
 from pwoc3d_keras.models import load_pwoc3d
 from export_checks import assert_close, random_images
 
+pytestmark = pytest.mark.large
+
 CASES = [(1, 64, 128), (2, 128, 192), (1, 200, 333)]
 
 

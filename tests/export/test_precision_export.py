@@ -1,12 +1,15 @@
 """Exports in a half precision: a bfloat16 SavedModel computes its convolutions in bfloat16, float32 in and out."""
 
 import numpy as np
+import pytest
 import tensorflow as tf
 
 from pwoc3d_keras.contract import PRED_SCENE_FLOW
 from pwoc3d_keras.export import export_pwoc3d
 from pwoc3d_keras.models import load_pwoc3d
 from export_checks import random_images
+
+pytestmark = pytest.mark.large
 
 
 def _convolution_dtypes(concrete_function):

@@ -19,7 +19,7 @@ from pwoc3d_keras.export import export_pwoc3d
 from pwoc3d_keras.models import load_pwoc3d
 from export_checks import assert_close, random_images
 
-pytestmark = pytest.mark.multibackend
+pytestmark = [pytest.mark.multibackend, pytest.mark.large]
 
 # Three sizes and two batch sizes; 64x128 is already a multiple of 64, 128x192 too
 # but with a different aspect, so the graph cannot have kept one size; 200x333

@@ -18,9 +18,9 @@ def test_size_batches_groups_equal_sizes_in_order():
 
 @pytest.fixture(scope="module")
 def model():
-    from pwoc3d_keras.models import PWOC3D, PWOC3DConfig
+    from small_networks import small_model
 
-    return PWOC3D(PWOC3DConfig(variant="full"))
+    return small_model("full")
 
 
 def _samples(sizes):

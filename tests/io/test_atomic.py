@@ -66,6 +66,7 @@ def test_a_replaced_file_keeps_its_mode(tmp_path):
     assert _mode(path) == 0o640
 
 
+@pytest.mark.large
 def test_a_killed_writer_leaves_a_temporary_that_the_next_write_removes(tmp_path):
     result = _child(f"""
         import os, signal
@@ -83,6 +84,7 @@ def test_a_killed_writer_leaves_a_temporary_that_the_next_write_removes(tmp_path
     assert os.listdir(tmp_path) == ["other.sfl"]
 
 
+@pytest.mark.large
 def test_temporaries_of_running_processes_are_kept(tmp_path):
     sleeper = subprocess.Popen(["sleep", "60"])
     try:
@@ -100,6 +102,7 @@ def test_temporaries_of_running_processes_are_kept(tmp_path):
         sleeper.wait()
 
 
+@pytest.mark.large
 def test_a_full_disk_is_named_and_leaves_nothing(full_disk):
     folder, preexec_fn = full_disk
     result = _child(f"""

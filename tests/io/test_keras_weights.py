@@ -32,6 +32,7 @@ def test_the_file_loads_as_keras_wrote_it(tmp_path):
             np.testing.assert_array_equal(keras.ops.convert_to_numpy(a), keras.ops.convert_to_numpy(b))
 
 
+@pytest.mark.large
 def test_a_full_disk_neither_crashes_nor_leaves_a_file(full_disk):
     """`save_weights` onto a full disk ended the process with a segmentation fault (issue 11)."""
     folder, preexec_fn = full_disk

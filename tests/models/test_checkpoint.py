@@ -20,7 +20,7 @@ from pwoc3d_keras.models.checkpoint import (
 )
 from recipe import VARIANTS, keys
 
-pytestmark = pytest.mark.multibackend
+pytestmark = [pytest.mark.multibackend, pytest.mark.large]
 
 
 @pytest.fixture(scope="module")
@@ -153,3 +153,8 @@ def test_weights_file_variant_is_recognised(tmp_path):
     assert loaded.pwoc3d_config.variant == "fpn"
     for a, b in zip(model.weights, loaded.weights):
         np.testing.assert_array_equal(keras.ops.convert_to_numpy(a), keras.ops.convert_to_numpy(b))
+
+
+def test_a_narrow_model_refuses_the_authors_checkpoint_naming_the_width(recipe_checkpoint):
+    with pytest.raises(CheckpointError, match=r"full-width network; this model has PWOC3DConfig.width=0.25"):
+        load_pwoc3d(recipe_checkpoint("occ"), PWOC3DConfig(width=0.25))

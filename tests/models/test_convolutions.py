@@ -17,6 +17,7 @@ from pwoc3d_keras.layers.preprocessing import resize_bilinear
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig
 from pwoc3d_keras.models.convolutions import BilinearUpsampling, conv, upconv
 from pwoc3d_keras.models.occlusion_estimator import VISIBLE_LOGIT
+from small_networks import small_model
 
 pytestmark = pytest.mark.multibackend
 
@@ -25,6 +26,7 @@ def _rms(x):
     return float(np.sqrt(np.mean(np.square(x, dtype=np.float64))))
 
 
+@pytest.mark.large
 @pytest.mark.parametrize("variant", ["basic", "fpn"])
 def test_fresh_cost_volumes_are_on_the_scale_of_the_features(variant):
     model = PWOC3D(PWOC3DConfig(variant=variant))
@@ -54,7 +56,7 @@ def test_bilinear_upsampling_kernel_is_bilinear_interpolation():
 
 def test_fresh_estimates_upsample_bilinearly():
     """Every level warps by the level above's estimate from the first step."""
-    model = PWOC3D(PWOC3DConfig(variant="basic"))
+    model = small_model("basic")
     kernel = keras.ops.convert_to_numpy(
         model.get_layer("scene_flow_estimator_4").get_layer("upsample_estimate").kernel
     )
@@ -68,7 +70,7 @@ def test_bilinear_upsampling_names_a_wrong_shape():
 
 def test_fresh_occlusion_masks_start_as_everything_visible():
     """Not random 0.3..0.7 per pixel, which would be multiplicative noise on every cost volume."""
-    model = PWOC3D(PWOC3DConfig(variant="full"))
+    model = small_model("full")
     sample = SyntheticScenes(1, 64, 128, seed=4)[0]
     masks = keras.ops.convert_to_numpy(model({key: sample[key][None] for key in IMAGE_KEYS})["occlusion"])
     np.testing.assert_allclose(masks, 1.0 / (1.0 + np.exp(-VISIBLE_LOGIT)), rtol=1e-6)

@@ -12,7 +12,7 @@ from pwoc3d_keras.layers import SceneFlowWarp
 from pwoc3d_keras.models import load_pwoc3d
 from recipe import SCENES, VARIANTS, relative_error
 
-pytestmark = pytest.mark.multibackend
+pytestmark = [pytest.mark.multibackend, pytest.mark.large]
 
 # The bound: max |difference| <= 1e-4 of the reference array's max |value|.
 FIDELITY = 1e-4

@@ -6,12 +6,13 @@ import pytest
 
 from pwoc3d_keras.contract import IMAGE_KEYS, PRED_OCCLUSION, PRED_SCENE_FLOW
 from pwoc3d_keras.layers import CostVolume, OcclusionMask, Postprocessing, Preprocessing, SceneFlowWarp
-from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, PWOC3DLayer, load_pwoc3d
+from pwoc3d_keras.models import PWOC3DConfig, PWOC3DLayer, load_pwoc3d
 from pwoc3d_keras.training.pipeline import make_dataset
 from pwoc3d_keras.training.recipes import get_recipe
 from pwoc3d_keras.training.sources import dataset_split
 from pwoc3d_keras.training.trainer import compile_for_recipe
 from recipe import SCENES
+from small_networks import small_config, small_model
 
 pytestmark = pytest.mark.multibackend
 
@@ -50,7 +51,7 @@ def random_images(height=64, width=128, seed=0):
 
 @pytest.mark.parametrize("policy", sorted(MIXED))
 def test_the_policy_reaches_every_convolution(policy):
-    model = PWOC3D(PWOC3DConfig(variant="full", dtype_policy=policy))
+    model = small_model("full", dtype_policy=policy)
     layers = convolutions(model)
     # 21 in the pyramid, 38 in the scene flow and 38 in the occlusion estimators, 7 in the context network.
     assert len(layers) == 104
@@ -62,7 +63,7 @@ def test_the_policy_reaches_every_convolution(policy):
 
 @pytest.mark.parametrize("policy", sorted(MIXED))
 def test_warps_cost_volumes_resizes_and_outputs_stay_float32(policy):
-    model = PWOC3D(PWOC3DConfig(variant="full", dtype_policy=policy))
+    model = small_model("full", dtype_policy=policy)
     islands = [layer for layer in all_layers(model) if isinstance(layer, ISLANDS)]
     # 12 warps, 15 cost volumes, 15 masks, pre- and postprocessing.
     assert len(islands) == 12 + 15 + 15 + 2
@@ -81,11 +82,11 @@ def test_warps_cost_volumes_resizes_and_outputs_stay_float32(policy):
 
 def test_the_global_policy_applies_when_the_config_names_none(global_policy):
     global_policy("mixed_bfloat16")
-    model = PWOC3D(PWOC3DConfig(variant="basic"))
+    model = small_model("basic")
     assert model.pwoc3d_config.dtype_policy == "mixed_bfloat16"
     assert {layer.compute_dtype for layer in convolutions(model)} == {"bfloat16"}
     assert {layer.compute_dtype for layer in all_layers(model) if isinstance(layer, ISLANDS)} == {"float32"}
-    assert PWOC3D(PWOC3DConfig(variant="basic", dtype_policy="float32")).get_layer("context_network").get_layer(
+    assert small_model("basic", dtype_policy="float32").get_layer("context_network").get_layer(
         "conv1").compute_dtype == "float32"
 
 
@@ -94,14 +95,14 @@ def test_policies_pwoc3d_does_not_run_under_are_refused(global_policy):
         PWOC3DConfig(dtype_policy="bfloat16")
     global_policy("float16")
     with pytest.raises(ValueError, match="global Keras dtype policy is 'float16'"):
-        PWOC3D(PWOC3DConfig(variant="basic"))
+        small_model("basic")
 
 
 def test_keras_files_keep_the_policy(tmp_path, global_policy):
-    model = PWOC3D(PWOC3DConfig(variant="basic", dtype_policy="mixed_bfloat16"))
+    model = small_model("basic", dtype_policy="mixed_bfloat16")
     model.save(tmp_path / "model.keras")
     images = {key: keras.Input((None, None, 3), name=key) for key in IMAGE_KEYS}
-    user = keras.Model(images, PWOC3DLayer(PWOC3DConfig(variant="basic"), dtype="mixed_float16")(images))
+    user = keras.Model(images, PWOC3DLayer(small_config("basic"), dtype="mixed_float16")(images))
     user.save(tmp_path / "user.keras")
     global_policy("float32")
     loaded = keras.saving.load_model(tmp_path / "model.keras")
@@ -119,7 +120,7 @@ def test_the_layer_refuses_two_different_policies():
 
 
 def test_one_weights_file_loads_into_every_policy(tmp_path):
-    saved = PWOC3D(PWOC3DConfig(variant="basic", dtype_policy="mixed_float16"))
+    saved = small_model("basic", dtype_policy="mixed_float16")
     saved.save_weights(tmp_path / "basic.weights.h5")
     expected = [keras.ops.convert_to_numpy(w) for w in saved.weights]
     for policy in ("float32", *MIXED):
@@ -135,6 +136,7 @@ def float32_predictions(recipe_checkpoint, recipe_scenes):
     return {scene: model.predict(recipe_scenes[scene], verbose=0) for scene in SCENES}
 
 
+@pytest.mark.large
 @pytest.mark.parametrize("policy", sorted(MIXED))
 def test_half_precision_stays_within_its_bound_of_float32(policy, recipe_checkpoint, recipe_scenes,
                                                           float32_predictions):
@@ -153,11 +155,12 @@ def test_half_precision_stays_within_its_bound_of_float32(policy, recipe_checkpo
 def test_fit_lowers_the_loss(policy):
     """Ten steps on one fixed 64x64 batch at a high rate overfit it; float16 gets loss scaling."""
     recipe = get_recipe("synthetic", learning_rates=(1e-3,), boundary_epochs=(), schedule="piecewise")
-    model = PWOC3D(PWOC3DConfig(variant="basic", dtype_policy=policy))
+    model = small_model("basic", dtype_policy=policy)
     source = dataset_split("synthetic", "train", synthetic_shape=(1, 64, 64))
     inputs, targets = next(iter(make_dataset(source, output_keys=list(model.output))))
-    # No XLA: its compilation of the backward pass is most of this test's time on a CPU.
-    compile_for_recipe(model, recipe, steps_per_epoch=1, jit_compile=False)
+    # Eager steps: tracing the backward pass is most of this test's time on a CPU, and
+    # the policy's casts and loss scaling are the same in a traced step.
+    compile_for_recipe(model, recipe, steps_per_epoch=1, run_eagerly=True)
     scaled = isinstance(model.optimizer, keras.optimizers.LossScaleOptimizer)
     assert scaled == (policy == "mixed_float16")
     inputs = {k: v.numpy() for k, v in inputs.items()}

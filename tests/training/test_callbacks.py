@@ -9,6 +9,7 @@ import csv
 import hashlib
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -19,10 +20,11 @@ import keras
 import numpy as np
 import pytest
 
+from pwoc3d_keras.contract import PRED_SCENE_FLOW
 from pwoc3d_keras.errors import FormatError
 from pwoc3d_keras.io.atomic import TEMPORARY_PREFIX
 from pwoc3d_keras.training import backup
-from pwoc3d_keras.training.callbacks import BEST_RECORD, BEST_WEIGHTS, TRAINING_LOG, RunState
+from pwoc3d_keras.training.callbacks import BEST_RECORD, BEST_WEIGHTS, TRAINING_LOG, ProgressBar, RunState
 
 pytestmark = pytest.mark.multibackend
 
@@ -108,6 +110,7 @@ def _assert_agree(output, epochs):
     assert _sha256(output / BEST_WEIGHTS) == generation.record["sha256"][generation.files["best"]]
 
 
+@pytest.mark.large
 def test_kills_at_the_backup_and_at_the_log_lose_and_repeat_no_epoch(tmp_path):
     output = tmp_path / "run"
     # Killed once epoch 2's state is written, before it is renamed into the backup.
@@ -129,6 +132,7 @@ def test_kills_at_the_backup_and_at_the_log_lose_and_repeat_no_epoch(tmp_path):
     assert kept == ["epoch-0002.json", "epoch-0003.json"]
 
 
+@pytest.mark.large
 def test_a_full_disk_stops_the_run_with_every_finished_epoch_kept(tmp_path, full_disk):
     folder, preexec_fn = full_disk
     output = folder / "run"
@@ -205,3 +209,21 @@ def test_a_run_that_keras_backed_up_resumes_and_a_truncated_one_is_named(tmp_pat
     os.truncate(truncated, 1000)
     with pytest.raises(FormatError, match=f"{truncated} is not a readable backup.*Delete {truncated.parent} to"):
         _fit(tmp_path / "truncated", 3, [RunState(tmp_path / "truncated", MONITOR)])
+
+
+def test_the_progress_bar_shows_loss_epe_sf_and_sf_outliers_in_a_short_line(capsys):
+    names = ["loss"] + [f"{PRED_SCENE_FLOW}_{metric}" for metric in (
+        "epe_d1", "epe_d2", "epe_fl", "epe_sf", "outliers_d1", "outliers_d2", "outliers_fl", "outliers_sf",
+        "outliers_d1_fg", "outliers_sf_fg")] + [f"level_{level}_loss" for level in (2, 3, 4, 5, 6)]
+    logs = {name: 12.3456 for name in names}
+    bar = ProgressBar()
+    bar.set_params({"verbose": 1, "epochs": 2, "steps": 2})
+    bar.on_train_begin()
+    bar.on_epoch_begin(0)
+    for step in range(2):
+        bar.on_train_batch_end(step, logs)
+    bar.on_epoch_end(0, {**logs, **{f"val_{name}": 1.0 for name in names}})
+    out = capsys.readouterr().out
+    shown = set(re.findall(r" - ([\w%]+): \d", out))
+    assert shown == {"loss", "epe_sf", "sf_%", "val_loss", "val_epe_sf", "val_sf_%"}
+    assert max(len(line) for line in re.split(r"[\r\n\b]+", out)) < 200

@@ -28,10 +28,10 @@ from pwoc3d_keras.training.recipes import get_recipe
 from pwoc3d_keras.training.trainer import train
 
 CHILD = os.path.join(os.path.dirname(__file__), "distributed_child.py")
-# Of each weight's largest |value|, after three SGD steps. Measured worst:
-# 4.2e-4 (TensorFlow, two logical CPUs: a level-4 bias that starts at zero, so
-# its value is its few updates, summed in another order) and 1.1e-6 (JAX, two
-# host devices); the median weight differs by 5e-6 and 8e-8.
+# Of each weight's largest |value|, after three seeded SGD steps at 0.01
+# (distributed_child.py). Measured worst: 1.1e-6 (TensorFlow, two logical
+# CPUs) and 1.3e-6 to 1.8e-6 (JAX, two host devices); the median weight
+# differs by 7e-8 (docs/distributed.md).
 SAME_WEIGHTS = 1e-3
 # Each engine on two devices of this CPU: two logical TensorFlow CPUs, two XLA host devices.
 TWO_REPLICAS = pytest.mark.parametrize("distribute, backend, flags", [
@@ -57,6 +57,7 @@ def test_a_distribution_of_another_backend_names_the_one_it_needs():
         make_distribution("data-parallel")
 
 
+@pytest.mark.extra_large
 def test_the_pytorch_backend_refuses_to_distribute_rather_than_train_on_one_device():
     code = "from pwoc3d_keras.training.distribution import make_distribution; make_distribution('mirrored')"
     result = subprocess.run([sys.executable, "-c", code], env=_environment(KERAS_BACKEND="torch"),
@@ -88,6 +89,7 @@ def test_a_time_budget_stops_every_process_when_any_process_runs_out():
     assert budget.stopped and asked == [False] and len(history.history["loss"]) == 1
 
 
+@pytest.mark.extra_large
 def test_a_process_that_is_not_the_chief_writes_nothing(tmp_path):
     worker = Distribution("none", 1, contextlib.nullcontext, processes=2, is_chief=False)
     recipe = get_recipe("synthetic", frame_size=(64, 64), synthetic_size=(2, 1), batch_size=1, steps_per_epoch=1)
@@ -103,6 +105,7 @@ def _run_child(mode, distribute, backend, flags, folder):
     assert result.returncode == 0, result.stderr[-3000:]
 
 
+@pytest.mark.extra_large
 @TWO_REPLICAS
 def test_two_replicas_give_the_weights_of_one_device(tmp_path, distribute, backend, flags):
     _run_child("compare", distribute, backend, flags, tmp_path)
@@ -114,6 +117,7 @@ def test_two_replicas_give_the_weights_of_one_device(tmp_path, distribute, backe
     assert figures["difference"][worst] < SAME_WEIGHTS, (worst, figures["difference"][worst])
 
 
+@pytest.mark.extra_large
 @TWO_REPLICAS
 def test_train_runs_on_two_replicas_and_validates_a_frame_on_each(tmp_path, distribute, backend, flags):
     _run_child("train", distribute, backend, flags, tmp_path)
@@ -166,6 +170,7 @@ def _committed_epochs(run):
     return [g.epoch for g in backup.committed_generations(folder) if not isinstance(g, Exception)]
 
 
+@pytest.mark.extra_large
 def test_a_killed_two_process_run_resumes_from_the_chiefs_backup(tmp_path):
     """Two JAX processes on 127.0.0.1: process 1 is killed after epoch 1 is backed up; a rerun ends the run."""
     run = tmp_path / "run"

@@ -5,6 +5,10 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
+pytestmark = pytest.mark.large
+
 # TensorFlow fixes its thread pools at its first operation, so the check needs
 # a fresh interpreter: pytest's has long started TensorFlow.
 _CHILD = textwrap.dedent("""
