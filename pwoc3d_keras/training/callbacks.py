@@ -9,8 +9,8 @@ Layout of a run's output folder:
     training_log.csv      one row per epoch (kept across resumed runs)
     logs/                 TensorBoard (where the `tensorboard` package is installed)
 
-The progress bar (`ProgressBar`) shows the loss, EPE SF and SF outlier rate;
-the CSV log and TensorBoard keep every metric.
+The progress bar (`ProgressBar`) shows the loss, EPE SF and SF outlier rate
+(as "loss", "epe_sf", "sf_%"); the CSV log and TensorBoard keep every metric.
 """
 
 import csv
@@ -38,8 +38,9 @@ BEST_WEIGHTS = "best.weights.h5"
 BEST_RECORD = "best.json"
 TRAINING_LOG = "training_log.csv"
 BACKUP_FOLDER = "backup"
-# What the progress bar shows of the ~20 logged values (and their "val_" twins).
-PROGRESS_METRICS = ("loss", f"{PRED_SCENE_FLOW}_epe_sf", f"{PRED_SCENE_FLOW}_outliers_sf")
+# What the progress bar shows of the ~20 logged values (and their "val_"
+# twins), under shorter names: the logged ones make a line of over 200 characters.
+PROGRESS_METRICS = {"loss": "loss", f"{PRED_SCENE_FLOW}_epe_sf": "epe_sf", f"{PRED_SCENE_FLOW}_outliers_sf": "sf_%"}
 _logger = logging.getLogger(__name__)
 
 
@@ -222,11 +223,17 @@ def tensorboard_available():
 
 
 class ProgressBar(keras.callbacks.ProgbarLogger):
-    """Keras' progress bar showing `PROGRESS_METRICS` only: all twenty would take ~900 characters a line."""
+    """Keras' progress bar showing `PROGRESS_METRICS` only, by their short names."""
 
     @staticmethod
     def _shown(logs):
-        return {key: value for key, value in (logs or {}).items() if key.removeprefix("val_") in PROGRESS_METRICS}
+        shown = {}
+        for key, value in (logs or {}).items():
+            prefix = "val_" if key.startswith("val_") else ""
+            name = PROGRESS_METRICS.get(key.removeprefix(prefix))
+            if name is not None:
+                shown[prefix + name] = value
+        return shown
 
     def on_train_batch_end(self, batch, logs=None):
         super().on_train_batch_end(batch, self._shown(logs))
