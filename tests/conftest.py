@@ -98,6 +98,24 @@ def recipe_checkpoint(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def recipe_model(recipe_checkpoint):
+    """`recipe_model(variant)`: the recipe checkpoint of `variant` loaded once per session (float32).
+
+    Shared by every test that only calls it: a test that changes a model
+    loads its own."""
+    from pwoc3d_keras.models import load_pwoc3d
+
+    models = {}
+
+    def model(variant):
+        if variant not in models:
+            models[variant] = load_pwoc3d(recipe_checkpoint(variant), dtype_policy="float32")
+        return models[variant]
+
+    return model
+
+
+@pytest.fixture(scope="session")
 def recipe_scenes():
     """Scene name -> its four images, a batch of one keyed by IMAGE_KEYS (PNG / 255)."""
     return {scene: recipe.scene_images(scene) for scene in recipe.SCENES}

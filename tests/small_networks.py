@@ -6,9 +6,17 @@ and training it is several times cheaper. Parity with the authors' outputs,
 their checkpoints and export parity keep the full widths.
 """
 
+import keras
+
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig
 
 SMALL_WIDTH = 0.25
+
+# How a test takes a few training steps most cheaply: eagerly on TensorFlow and
+# PyTorch, where tracing or compiling the step costs more than the steps (the
+# two mixed-precision fit tests: 51 s eager, 77 s compiled on TensorFlow); compiled
+# on JAX, which compiles every eager operation on its own (228 s eager, 76 s compiled).
+FEW_STEPS_EAGERLY = keras.backend.backend() != "jax"
 
 
 def small_config(variant="full", **fields):

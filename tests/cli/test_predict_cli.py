@@ -29,10 +29,8 @@ def checkpoint(recipe_checkpoint):
 
 
 @pytest.fixture(scope="module")
-def loaded_model(checkpoint):
-    from pwoc3d_keras.models import load_pwoc3d
-
-    return load_pwoc3d(checkpoint)
+def loaded_model(recipe_model):
+    return recipe_model("occ")
 
 
 @pytest.fixture

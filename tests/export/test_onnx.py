@@ -7,7 +7,6 @@ import pytest
 
 from pwoc3d_keras.contract import IMAGE_KEYS
 from pwoc3d_keras.export import export_pwoc3d
-from pwoc3d_keras.models import load_pwoc3d
 from export_checks import assert_close, random_images
 
 pytestmark = pytest.mark.large
@@ -23,8 +22,8 @@ def session(checkpoint, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def model(checkpoint):
-    return load_pwoc3d(checkpoint)
+def model(recipe_model):
+    return recipe_model("occ")
 
 
 def test_inputs_are_named_with_dynamic_batch_and_size(session):

@@ -16,7 +16,6 @@ import pytest
 
 from pwoc3d_keras.contract import IMAGE_KEYS
 from pwoc3d_keras.export import export_pwoc3d
-from pwoc3d_keras.models import load_pwoc3d
 from export_checks import assert_close, random_images
 
 pytestmark = [pytest.mark.multibackend, pytest.mark.large]
@@ -73,8 +72,8 @@ def served(checkpoint, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def model(checkpoint):
-    return load_pwoc3d(checkpoint)
+def model(recipe_model):
+    return recipe_model("occ")
 
 
 def test_signature_has_the_named_dynamic_inputs_and_needs_no_pwoc3d(served):

@@ -35,9 +35,9 @@ def reference_errors(model, variant, scene, images, expected):
 
 
 @pytest.fixture(scope="module", params=sorted(VARIANTS))
-def loaded(request, recipe_checkpoint):
+def loaded(request, recipe_model):
     variant = request.param
-    return variant, load_pwoc3d(recipe_checkpoint(variant))
+    return variant, recipe_model(variant)
 
 
 @pytest.mark.parametrize("scene", SCENES)

@@ -12,7 +12,7 @@ from pwoc3d_keras.training.recipes import get_recipe
 from pwoc3d_keras.training.sources import dataset_split
 from pwoc3d_keras.training.trainer import compile_for_recipe
 from recipe import SCENES
-from small_networks import small_config, small_model
+from small_networks import FEW_STEPS_EAGERLY, small_config, small_model
 
 pytestmark = pytest.mark.multibackend
 
@@ -131,8 +131,8 @@ def test_one_weights_file_loads_into_every_policy(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def float32_predictions(recipe_checkpoint, recipe_scenes):
-    model = load_pwoc3d(recipe_checkpoint("occ"), dtype_policy="float32")
+def float32_predictions(recipe_model, recipe_scenes):
+    model = recipe_model("occ")
     return {scene: model.predict(recipe_scenes[scene], verbose=0) for scene in SCENES}
 
 
@@ -158,9 +158,8 @@ def test_fit_lowers_the_loss(policy):
     model = small_model("basic", dtype_policy=policy)
     source = dataset_split("synthetic", "train", synthetic_shape=(1, 64, 64))
     inputs, targets = next(iter(make_dataset(source, output_keys=list(model.output))))
-    # Eager steps: tracing the backward pass is most of this test's time on a CPU, and
-    # the policy's casts and loss scaling are the same in a traced step.
-    compile_for_recipe(model, recipe, steps_per_epoch=1, run_eagerly=True)
+    # The policy's casts and loss scaling are the same in eager and compiled steps.
+    compile_for_recipe(model, recipe, steps_per_epoch=1, run_eagerly=FEW_STEPS_EAGERLY)
     scaled = isinstance(model.optimizer, keras.optimizers.LossScaleOptimizer)
     assert scaled == (policy == "mixed_float16")
     inputs = {k: v.numpy() for k, v in inputs.items()}

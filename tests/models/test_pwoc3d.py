@@ -8,16 +8,16 @@ import pytest
 import keras
 
 from pwoc3d_keras.contract import IMAGE_KEYS, MULTISCALE_KEYS, PRED_OCCLUSION, PRED_SCENE_FLOW
-from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, PWOC3DLayer, load_pwoc3d
+from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, PWOC3DLayer
 from small_networks import small_config, small_model
 
 pytestmark = pytest.mark.multibackend
 
 
 @pytest.fixture(scope="module")
-def official(recipe_checkpoint):
+def official(recipe_model):
     """A full model loaded from an authors'-format checkpoint (the recipe's)."""
-    return load_pwoc3d(recipe_checkpoint("occ"))
+    return recipe_model("occ")
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +54,7 @@ def test_mean_pixel_comes_from_the_checkpoint(official):
     np.testing.assert_allclose(mean_pixel, [0.3791041, 0.39846687, 0.38367166], rtol=1e-6)
 
 
+@pytest.mark.large
 @pytest.mark.parametrize(
     "variant, count", [("full", 8_046_625), ("fpn", 5_900_404), ("basic", 4_855_584)]
 )

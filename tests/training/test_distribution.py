@@ -202,7 +202,8 @@ def test_a_killed_two_process_run_resumes_from_the_chiefs_backup(tmp_path):
     assert max(_committed_epochs(run)) == 2
     assert (run / BEST_WEIGHTS).is_file() and (run / BEST_RECORD).is_file() and (run / "results.txt").is_file()
     assert "Epoch 1/2" not in outputs[0], "the rerun started over instead of resuming"
-    assert "scoring the trained model" in outputs[0] and "scoring" not in outputs[1]
+    # Only the chief scores the model and prints the report.
+    assert "results table:" in outputs[0] and "results table:" not in outputs[1]
     chief_writes = (tmp_path / "writes-2-0.txt").read_text().splitlines()
     # The chief's list is not empty: it committed epoch 2's backup (the audit hook sees writes).
     assert any("epoch-0002" in line for line in chief_writes), chief_writes[:5]

@@ -15,7 +15,7 @@ from pwoc3d_keras.training.recipes import get_recipe
 from pwoc3d_keras.training.sources import dataset_split
 from pwoc3d_keras.training.staging import copy_shared_weights
 from pwoc3d_keras.training.trainer import STAGE_ONE_FOLDER, build_model, compile_for_recipe, train
-from small_networks import SMALL_WIDTH, small_model
+from small_networks import FEW_STEPS_EAGERLY, SMALL_WIDTH, small_model
 
 pytestmark = pytest.mark.multibackend
 
@@ -120,7 +120,7 @@ def _log_epochs(output_dir):
 
 
 def test_interrupted_run_resumes_at_the_next_epoch(tmp_path):
-    common = dict(recipe=TINY, output_dir=str(tmp_path), variant="basic", verbose=0, run_eagerly=True,
+    common = dict(recipe=TINY, output_dir=str(tmp_path), variant="basic", verbose=0, run_eagerly=FEW_STEPS_EAGERLY,
                   width=SMALL_WIDTH, evaluate=False)
     crash = _FailAfterEpoch(1)
     with pytest.raises(RuntimeError, match="simulated crash"):
@@ -211,7 +211,8 @@ def test_a_staged_run_out_of_its_first_share_still_trains_the_full_model(tmp_pat
     recipe = dataclasses.replace(TINY, epochs=3, stage_one_epochs=2, stage_one_time_share=1e-6, boundary_epochs=(0,))
     # The recipe's own budget: a sized recipe is stretched to any other.
     model = train(recipe=recipe, output_dir=str(tmp_path), variant="full", width=SMALL_WIDTH,
-                  time_budget=60.0 * recipe.time_budget_minutes, verbose=0, run_eagerly=True, evaluate=False).model
+                  time_budget=60.0 * recipe.time_budget_minutes, verbose=0, run_eagerly=FEW_STEPS_EAGERLY,
+                  evaluate=False).model
     assert model.pwoc3d_config.variant == "full"
     # The fpn stage stopped after its first epoch's one step; the full stage ran its epoch.
     assert _log_epochs(tmp_path / STAGE_ONE_FOLDER) == [0]
