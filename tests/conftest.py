@@ -12,15 +12,24 @@ subprocess CLIs, kills and full disks), `--run-extra-large` adds those marked
 ones. Select one tier alone with `-m large` or `-m extra_large`.
 """
 
+import atexit
 import os
 import pathlib
 import resource
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 
 os.environ.setdefault("KERAS_BACKEND", "tensorflow")
 os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
+# JAX compiles every training and validation step anew for each model; the
+# same step of another model of the same shape then comes from this cache
+# (a resumed run's second `train`: 71 -> 43 s).
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="pwoc3d-tests-jax-cache-")
+    atexit.register(shutil.rmtree, os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
 
 import pytest  # noqa: E402
 

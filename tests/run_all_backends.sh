@@ -7,7 +7,8 @@
 # extra_large), "large" or "extra_large" (conftest.py). Every test of the tier
 # runs under TensorFlow; those marked "multibackend" run again under JAX and
 # PyTorch. Keras fixes its backend when it is first imported, so each backend
-# gets its own pytest process. Further arguments go to every pytest run.
+# gets its own pytest process. Each run lists its 25 slowest tests, so that a
+# test that outgrows its tier shows. Further arguments go to every pytest run.
 set -u
 cd "$(dirname "$0")/.."
 tier=default
@@ -24,7 +25,7 @@ run() {
     local backend=$1 markers=$2
     shift 2
     echo "== $tier tier, $backend backend ($(date -u +%H:%M:%S))"
-    KERAS_BACKEND=$backend python -m pytest -m "$markers" "${options[@]}" "$@"
+    KERAS_BACKEND=$backend python -m pytest -m "$markers" --durations=25 "${options[@]}" "$@"
     local status=$?
     # Exit 5: no test of this tier depends on the backend.
     if [ $status -ne 0 ] && [ $status -ne 5 ]; then

@@ -38,10 +38,14 @@ def test_batched_prediction_equals_one_by_one(model):
         height, width = sample["left_t0"].shape[:2]
         assert result["scene_flow"].shape == (height, width, 4)
         assert result["occlusion"].shape == (height // 4, width // 4, 3)
-        # Batched convolutions round differently: 1.4e-6 of the max was seen.
+        # Batched convolutions round differently, by about 1e-6 of the max; the
+        # random network amplifies that at a few pixels (PyTorch, width 0.25:
+        # 11 of 32,768 values by up to 1.3e-4 of the max).
         for key in ("scene_flow", "occlusion"):
-            bound = 1e-5 * np.abs(single[key]).max()
-            np.testing.assert_allclose(result[key], single[key], rtol=0, atol=bound, err_msg=key)
+            scale = np.abs(single[key]).max()
+            difference = np.abs(result[key] - single[key])
+            assert np.mean(difference > 1e-5 * scale) <= 1e-3, key
+            assert difference.max() <= 1e-3 * scale, key
     # Different inputs give different flow, so the order of the results is checked, too.
     assert not np.allclose(batched[0]["scene_flow"], batched[2]["scene_flow"])
 

@@ -64,13 +64,14 @@ def test_trainable_parameters(variant, count):
 
 
 def test_outputs_and_their_shapes():
-    outputs = small_model()(random_images(batch=2, height=100, width=130))
-    assert tuple(outputs[PRED_SCENE_FLOW].shape) == (2, 100, 130, 4)
-    # 100 x 130 runs at 128 x 128: level l is 128 / 2**l on each side.
+    outputs = small_model()(random_images(batch=2, height=60, width=130))
+    assert tuple(outputs[PRED_SCENE_FLOW].shape) == (2, 60, 130, 4)
+    # 60 x 130 runs at 64 x 128 (the size of most tests here, whose operations
+    # JAX has then compiled already): level l is 64 / 2**l by 128 / 2**l.
     for level, key in zip((6, 5, 4, 3, 2), MULTISCALE_KEYS):
-        assert tuple(outputs[key].shape) == (2, 128 // 2**level, 128 // 2**level, 4)
+        assert tuple(outputs[key].shape) == (2, 64 // 2**level, 128 // 2**level, 4)
     masks = keras.ops.convert_to_numpy(outputs[PRED_OCCLUSION])
-    assert masks.shape == (2, 32, 32, 3)
+    assert masks.shape == (2, 16, 32, 3)
     assert masks.min() >= 0.0 and masks.max() <= 1.0
 
 
@@ -94,14 +95,14 @@ def test_a_list_in_image_key_order_equals_the_dict(small):
     np.testing.assert_array_equal(keras.ops.convert_to_numpy(as_dict), keras.ops.convert_to_numpy(as_list))
 
 
-def test_rescaled_output_multiplies_by_the_resize_ratio(small, recipe_scenes):
-    images = recipe_scenes["scene200x333"]
+def test_rescaled_output_multiplies_by_the_resize_ratio(small):
+    images = random_images(height=60, width=130)
     rescaled = PWOC3D(dataclasses.replace(small.pwoc3d_config, rescale_output=True))
     rescaled.set_weights(small.get_weights())
     a = _numpy(small(images))[PRED_SCENE_FLOW]
     b = _numpy(rescaled(images))[PRED_SCENE_FLOW]
-    # 200 x 333 runs at 192 x 320.
-    np.testing.assert_allclose(b, a * np.array([333 / 320, 200 / 192, 333 / 320, 333 / 320]), rtol=1e-5, atol=1e-7)
+    # 60 x 130 runs at 64 x 128.
+    np.testing.assert_allclose(b, a * np.array([130 / 128, 60 / 64, 130 / 128, 130 / 128]), rtol=1e-5, atol=1e-7)
 
 
 @pytest.mark.parametrize(

@@ -207,6 +207,9 @@ def test_the_recipe_decides_staging_and_its_length_follows_the_budget():
     assert (single.epochs, single.stage_one_epochs, staged) == (1, None, False)
 
 
+# Large: two networks compiled twice each; under JAX 80 s for logic that is
+# the same on every backend.
+@pytest.mark.large
 def test_a_staged_run_out_of_its_first_share_still_trains_the_full_model(tmp_path):
     recipe = dataclasses.replace(TINY, epochs=3, stage_one_epochs=2, stage_one_time_share=1e-6, boundary_epochs=(0,))
     # The recipe's own budget: a sized recipe is stretched to any other.
