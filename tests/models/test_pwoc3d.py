@@ -64,9 +64,9 @@ def test_trainable_parameters(variant, count):
 
 
 def test_outputs_and_their_shapes():
-    outputs = small_model()(random_images(batch=2, height=60, width=130))
-    assert tuple(outputs[PRED_SCENE_FLOW].shape) == (2, 60, 130, 4)
-    # 60 x 130 runs at 64 x 128 (the size of most tests here, whose operations
+    outputs = small_model()(random_images(batch=2, height=70, width=130))
+    assert tuple(outputs[PRED_SCENE_FLOW].shape) == (2, 70, 130, 4)
+    # 70 x 130 runs at 64 x 128 (the size of most tests here, whose operations
     # JAX has then compiled already): level l is 64 / 2**l by 128 / 2**l.
     for level, key in zip((6, 5, 4, 3, 2), MULTISCALE_KEYS):
         assert tuple(outputs[key].shape) == (2, 64 // 2**level, 128 // 2**level, 4)
@@ -96,13 +96,13 @@ def test_a_list_in_image_key_order_equals_the_dict(small):
 
 
 def test_rescaled_output_multiplies_by_the_resize_ratio(small):
-    images = random_images(height=60, width=130)
+    images = random_images(height=70, width=130)
     rescaled = PWOC3D(dataclasses.replace(small.pwoc3d_config, rescale_output=True))
     rescaled.set_weights(small.get_weights())
     a = _numpy(small(images))[PRED_SCENE_FLOW]
     b = _numpy(rescaled(images))[PRED_SCENE_FLOW]
-    # 60 x 130 runs at 64 x 128.
-    np.testing.assert_allclose(b, a * np.array([130 / 128, 60 / 64, 130 / 128, 130 / 128]), rtol=1e-5, atol=1e-7)
+    # 70 x 130 runs at 64 x 128.
+    np.testing.assert_allclose(b, a * np.array([130 / 128, 70 / 64, 130 / 128, 130 / 128]), rtol=1e-5, atol=1e-7)
 
 
 @pytest.mark.parametrize(
