@@ -14,7 +14,7 @@ import numpy as np
 from pwoc3d_keras.contract import IMAGE_KEYS
 
 OPENCV_ROW = "OpenCV SGBM + DIS"
-NUM_DISPARITIES = 64
+NUM_DISPARITIES = 64  # the search range, where the frame is wider than it
 
 
 def _gray(image):
@@ -29,7 +29,11 @@ def _disparity(matcher, left, right):
 def opencv_scene_flow(sample):
     """(height, width, 4) u, v, d0, d1 of the classical baseline for one sample's four images."""
     left_t0, right_t0, left_t1, right_t1 = (sample[key] for key in IMAGE_KEYS)
-    matcher = cv2.StereoSGBM_create(minDisparity=0, numDisparities=NUM_DISPARITIES, blockSize=5,
+    # SGBM searches only where the whole range fits left of a pixel; on frames
+    # as narrow as the range (64 px crops) that is nowhere, and OpenCV fails.
+    width = left_t0.shape[1]
+    disparities = min(NUM_DISPARITIES, max(16, (width - 1) // 16 * 16))
+    matcher = cv2.StereoSGBM_create(minDisparity=0, numDisparities=disparities, blockSize=5,
                                     P1=8 * 25, P2=32 * 25, uniquenessRatio=5, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
     flow = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc(_gray(left_t0), _gray(left_t1), None)
     d0 = _disparity(matcher, left_t0, right_t0)

@@ -35,3 +35,10 @@ def test_models_without_masks_and_other_methods_have_no_occlusion_figures(scenes
     assert not any(key.startswith("occlusion") for row in results.values() for key in row)
     # The classical baseline matches: far fewer outliers than zero motion on textured scenes.
     assert results[OPENCV_ROW]["outliers_sf"] < results[ZERO_ROW]["outliers_sf"]
+
+
+def test_the_opencv_baseline_scores_frames_as_narrow_as_its_search_range():
+    """64-px crops, as the tiny recipes of tests and the distributed runs train on: SGBM searches fewer disparities."""
+    narrow = dataset_split("synthetic", "val", synthetic_shape=(1, 64, 64))
+    estimate = opencv_scene_flow(narrow[0])
+    assert estimate.shape == (64, 64, 4) and np.all(np.isfinite(estimate))
