@@ -9,11 +9,41 @@ failure (1).
 
 import argparse
 import importlib
+import math
 import os
 import sys
 
 SUBCOMMANDS = ("convert", "train", "evaluate", "predict", "visualize", "export", "weights")
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
+
+
+def whole_number(text):
+    """An argparse type: an integer >= 1; argparse names the flag in its refusal."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return value
+
+
+def _finite(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def non_negative(text):
+    """An argparse type: a finite number >= 0 (no nan, no inf)."""
+    value = _finite(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
+    return value
 
 
 def add_precision_argument(parser):

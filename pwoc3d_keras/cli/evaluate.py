@@ -1,6 +1,6 @@
 """`pwoc3d evaluate`: EPE and KITTI outlier rates of weights on a dataset split."""
 
-from pwoc3d_keras.cli import EXIT_OK, add_precision_argument
+from pwoc3d_keras.cli import EXIT_OK, add_precision_argument, whole_number
 from pwoc3d_keras.constants import DATASETS, PRECISIONS
 
 
@@ -23,21 +23,18 @@ def add_parser(subparsers):
     parser.add_argument("--split", default="val", help="split (default %(default)s: the authors' validation split)")
     parser.add_argument("--ground-truth", default="occ", choices=("occ", "noc"),
                         help="KITTI only: all pixels (occ) or non-occluded ones (noc) (default %(default)s)")
-    parser.add_argument("--limit", type=int, help="score the first N frames only")
+    parser.add_argument("--limit", type=whole_number, help="score the first N frames only")
     add_precision_argument(parser)
     parser.set_defaults(run=run)
 
 
 def run(args):
-    from pwoc3d_keras.errors import PWOC3DError
     from pwoc3d_keras.evaluation.occlusion import format_occlusion_table
     from pwoc3d_keras.evaluation.scene_flow import format_table
     from pwoc3d_keras.evaluation.scoring import score
     from pwoc3d_keras.models import load_pwoc3d
     from pwoc3d_keras.training.sources import dataset_split
 
-    if args.limit is not None and args.limit < 1:
-        raise PWOC3DError(f"--limit must be >= 1, got {args.limit}")
     source = dataset_split(args.dataset, args.split, args.data_root, args.ground_truth)
     model = load_pwoc3d(args.weights, dtype_policy=PRECISIONS[args.precision])
     frames = len(source) if args.limit is None else min(args.limit, len(source))

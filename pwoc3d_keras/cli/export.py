@@ -1,6 +1,6 @@
 """`pwoc3d export`: PWOC-3D weights to a SavedModel, an ONNX file or a .keras file."""
 
-from pwoc3d_keras.cli import EXIT_OK, add_precision_argument
+from pwoc3d_keras.cli import EXIT_OK, add_precision_argument, whole_number
 from pwoc3d_keras.constants import PRECISIONS
 
 # pwoc3d_keras.export.FORMATS, spelled out so that `pwoc3d --help` does not load TensorFlow.
@@ -40,7 +40,7 @@ def add_parser(subparsers):
     )
     parser.add_argument("--overwrite", action="store_true", help="replace the output if it exists")
     parser.add_argument(
-        "--opset", type=int, default=None,
+        "--opset", type=whole_number, default=None,
         help="ONNX opset version (default: 17, which onnxruntime >= 1.11 reads; "
              "ignored by the other formats)",
     )

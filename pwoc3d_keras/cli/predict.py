@@ -4,7 +4,7 @@ import argparse
 import os
 import sys
 
-from pwoc3d_keras.cli import EXIT_FAILURE, EXIT_OK, add_precision_argument
+from pwoc3d_keras.cli import EXIT_FAILURE, EXIT_OK, add_precision_argument, whole_number
 from pwoc3d_keras.constants import PRECISIONS
 from pwoc3d_keras.contract import PRED_OCCLUSION
 
@@ -54,7 +54,7 @@ def add_parser(subparsers):
                              "or a name of the published weights (kitti, ft3d; see 'pwoc3d weights')")
     parser.add_argument("inputs", nargs="+", metavar="INPUT", help="four image files, or one folder (see inputs)")
     parser.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="folder for the results")
-    parser.add_argument("--batch-size", type=int, default=1, metavar="N",
+    parser.add_argument("--batch-size", type=whole_number, default=1, metavar="N",
                         help="samples of equal size run through the model together (default: 1)")
     parser.add_argument("--kitti-submission", metavar="DIR", help="also write a KITTI 2015 submission tree to DIR")
     parser.add_argument("--visualize", action="store_true", help="also write pictures of each result")
@@ -73,7 +73,6 @@ def add_parser(subparsers):
 def run(args):
     import keras
 
-    from pwoc3d_keras.errors import PWOC3DError
     from pwoc3d_keras.inference import (
         ImageSamples,
         OutputOptions,
@@ -87,8 +86,6 @@ def run(args):
     from pwoc3d_keras.io.atomic import check_output_folder
     from pwoc3d_keras.models import load_pwoc3d
 
-    if args.batch_size < 1:
-        raise PWOC3DError(f"--batch-size must be at least 1, got {args.batch_size}")
     check_output_folder(args.output, "-o")
     if args.kitti_submission:
         check_output_folder(args.kitti_submission, "--kitti-submission")

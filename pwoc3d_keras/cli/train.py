@@ -3,7 +3,7 @@
 import argparse
 import os
 
-from pwoc3d_keras.cli import EXIT_OK, add_precision_argument
+from pwoc3d_keras.cli import EXIT_OK, add_precision_argument, non_negative, whole_number
 from pwoc3d_keras.constants import PRECISIONS
 
 DEFAULT_RECIPE = "synthetic"
@@ -32,9 +32,10 @@ def add_parser(subparsers):
     parser.add_argument("--recipe", default=DEFAULT_RECIPE, help=f"recipe: {', '.join(RECIPES)} (default %(default)s)")
     parser.add_argument("--data-root", help="the dataset's folder (not needed for synthetic)")
     parser.add_argument("--output", help="output folder (default runs/RECIPE)")
-    parser.add_argument("--epochs", type=int, help="epochs (default: the recipe's)")
-    parser.add_argument("--steps-per-epoch", type=int, help="steps per epoch (default: the recipe's, or one pass)")
-    parser.add_argument("--batch-size", type=int, help="batch size (default: the recipe's)")
+    parser.add_argument("--epochs", type=whole_number, help="epochs (default: the recipe's)")
+    parser.add_argument("--steps-per-epoch", type=whole_number,
+                        help="steps per epoch (default: the recipe's, or one pass)")
+    parser.add_argument("--batch-size", type=whole_number, help="batch size (default: the recipe's)")
     parser.add_argument("--weights", help="initial weights: .keras, .weights.h5 or an authors' checkpoint")
     parser.add_argument("--variant", default="full", choices=VARIANTS,
                         help="network variant (default %(default)s)")
@@ -44,7 +45,7 @@ def add_parser(subparsers):
     parser.add_argument("--staged", action=argparse.BooleanOptionalAction, default=None,
                         help="train the full variant without occlusion first, then with it (default: the "
                              "recipe's choice; synthetic stages, the authors' recipes do not)")
-    parser.add_argument("--time-budget", type=float, metavar="MINUTES",
+    parser.add_argument("--time-budget", type=non_negative, metavar="MINUTES",
                         help="stop after this many minutes (default: the recipe's; 0 for none); the synthetic "
                              "recipe stretches its schedule to the budget unless --epochs is given")
     parser.add_argument("--seed", type=int, default=0, help="seed of data order, augmentation, scenes (default 0)")
@@ -59,11 +60,8 @@ def add_parser(subparsers):
 
 
 def _budget_seconds(args, recipe):
+    # --time-budget is finite and >= 0 (its argparse type); 0 means none.
     minutes = recipe.time_budget_minutes if args.time_budget is None else args.time_budget
-    if minutes is not None and minutes < 0:
-        from pwoc3d_keras.errors import PWOC3DError
-
-        raise PWOC3DError(f"--time-budget must be >= 0 minutes, got {minutes}")
     return minutes * 60.0 if minutes else None
 
 

@@ -166,11 +166,21 @@ def read_checkpoint(path):
         reader = tf.train.load_checkpoint(prefix)
     except (tf.errors.OpError, ValueError) as error:
         raise CheckpointError(f"cannot read TensorFlow checkpoint {prefix}: {error}") from error
-    return {
-        key: reader.get_tensor(key)
-        for key in reader.get_variable_to_shape_map()
-        if not _is_bookkeeping(key)
-    }
+    tensors = {}
+    for key in reader.get_variable_to_shape_map():
+        if _is_bookkeeping(key):
+            continue
+        try:
+            tensors[key] = reader.get_tensor(key)
+        # A truncated or damaged .data file fails as an OpError (DataLossError on a
+        # checksum), an IndexError ("Read less bytes than requested") or others.
+        except Exception as error:  # noqa: BLE001 - the reader's failures have no common type
+            reason = str(error).splitlines()[0] if str(error) else ""
+            raise CheckpointError(
+                f"cannot read TensorFlow checkpoint {prefix}: {prefix}.data-00000-of-00001 is truncated or "
+                f"damaged (reading {key}: {type(error).__name__}: {reason})"
+            ) from error
+    return tensors
 
 
 def checkpoint_variant(tensors):

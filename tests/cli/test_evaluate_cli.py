@@ -28,7 +28,6 @@ def test_synthetic_split_prints_a_table(weights, capsys):
         (["missing.weights.h5", "--dataset", "synthetic"], "missing.weights.h5"),
         (["{weights}", "--dataset", "kitti", "--data-root", "/nonexistent/kitti"], "/nonexistent/kitti"),
         (["{weights}", "--dataset", "kitti"], "needs its folder"),
-        (["{weights}", "--dataset", "synthetic", "--limit", "0"], "--limit must be >= 1"),
     ],
 )
 def test_bad_input_exits_2(weights, capsys, argv, message):
