@@ -71,19 +71,9 @@ def add_parser(subparsers):
 
 
 def run(args):
-    import keras
-
-    from pwoc3d_keras.inference import (
-        ImageSamples,
-        OutputOptions,
-        Predictor,
-        check_samples,
-        discover_samples,
-        existing_files,
-        size_batches,
-        write_outputs,
-    )
+    from pwoc3d_keras.inference import OutputOptions, check_samples, discover_samples
     from pwoc3d_keras.io.atomic import check_output_folder
+    from pwoc3d_keras.io.folder_lock import folder_lock
     from pwoc3d_keras.models import load_pwoc3d
 
     check_output_folder(args.output, "-o")
@@ -93,8 +83,18 @@ def run(args):
     samples = discover_samples(args.inputs)
     sizes = check_samples(samples)
     model = load_pwoc3d(args.weights, dtype_policy=PRECISIONS[args.precision])
-    occlusion = _has_occlusion(model)
-    existing = existing_files(options, [sample.name for sample in samples], occlusion)
+    # Held from the check for existing results to the last write, so that two
+    # runs into one folder cannot both pass the check.
+    with folder_lock(args.output, "pwoc3d predict -o"):
+        return _predict(args, options, samples, sizes, model)
+
+
+def _predict(args, options, samples, sizes, model):
+    import keras
+
+    from pwoc3d_keras.inference import ImageSamples, Predictor, existing_files, size_batches, write_outputs
+
+    existing = existing_files(options, [sample.name for sample in samples], _has_occlusion(model))
     if existing and not args.overwrite:
         shown = ", ".join(existing[:3]) + (f" and {len(existing) - 3} more" if len(existing) > 3 else "")
         raise FileExistsError(f"{shown} exist; pass --overwrite to replace them")

@@ -11,6 +11,7 @@ from pwoc3d_keras.export.serving import require_pwoc3d
 from pwoc3d_keras.export.tensorflow_process import export_in_tensorflow
 from pwoc3d_keras.export.writers import FORMATS, GRAPH_FORMATS, write_export
 from pwoc3d_keras.io.atomic import atomic_path, check_output_folder
+from pwoc3d_keras.io.folder_lock import folder_lock
 from pwoc3d_keras.models import load_pwoc3d
 from pwoc3d_keras.models.loading import with_dtype_policy
 
@@ -47,7 +48,8 @@ def export_pwoc3d(source, output, format="saved_model", overwrite=False,
     under JAX or PyTorch that happens in a child TensorFlow process (see the
     package docstring). Raises FileExistsError for an existing `output`
     without `overwrite`, FileNotFoundError for missing weights, PWOC3DError
-    for a bad request; nothing is written in those cases.
+    for a bad request or while another export writes into the output's
+    folder; nothing is written in those cases.
     """
     output = os.fspath(output)
     _check_request(output, format, dtype_policy)
@@ -61,7 +63,11 @@ def export_pwoc3d(source, output, format="saved_model", overwrite=False,
     in_child = format in GRAPH_FORMATS and keras.backend.backend() != "tensorflow"
     write = export_in_tensorflow if in_child else write_export
     atomic = atomic_directory if format == "saved_model" else atomic_path
-    with atomic(output) as tmp:
-        write(model, tmp, format, DEFAULT_OPSET if opset is None else opset)
+    # One export at a time into a folder: checked again under the lock, since
+    # another one may have written `output` while this one loaded the model.
+    with folder_lock(os.path.dirname(os.path.abspath(output)), "pwoc3d export -o"):
+        check_output(output, overwrite, folder=format == "saved_model")
+        with atomic(output) as tmp:
+            write(model, tmp, format, DEFAULT_OPSET if opset is None else opset)
     progress.update(2)
     return output

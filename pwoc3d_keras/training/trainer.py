@@ -24,6 +24,7 @@ and optimizers are built under the distribution's scope, the batch size is
 the global batch, and only the chief process writes to `output_dir`.
 """
 
+import contextlib
 import dataclasses
 import os
 
@@ -33,6 +34,7 @@ from pwoc3d_keras.constants import VARIANTS
 from pwoc3d_keras.contract import PRED_SCENE_FLOW
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.io.atomic import check_output_folder
+from pwoc3d_keras.io.folder_lock import folder_lock
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, load_pwoc3d
 from pwoc3d_keras.training.callbacks import ProgressBar, TimeBudget, training_callbacks
 from pwoc3d_keras.training.distribution import Distribution, make_distribution
@@ -280,7 +282,8 @@ def train(
         PWOC3DError: an unknown recipe, variant, loss or distribution, a
             staged run of another variant, a fine-tuning recipe without
             `weights`, a distribution the backend lacks, a batch size that does
-            not split over the replicas, or an `output_dir` that is a file.
+            not split over the replicas, an `output_dir` that is a file, or
+            one that another process is training into (`io.folder_lock`).
         FormatError: `output_dir` holds a backup none of whose generations is usable.
         StorageError: the disk refused a write (nothing finished is lost).
         FileNotFoundError: `data_root` or `weights` is missing.
@@ -305,13 +308,16 @@ def train(
         run_eagerly=run_eagerly,
         distribution=distribution,
     )
-    with distribution.scope():
-        model, history = _train_stages(run, output_dir, variant, staged, weights, dtype_policy, width)
-    if not (evaluate and distribution.is_chief):
-        return TrainingReport(model, history, output_dir)
-    if distribution.processes > 1:
-        model = process_local_copy(model)
-    return write_report(model, history, recipe, val_source, output_dir, verbose=1 if verbose else 0)
+    # Only the chief writes, so only the chief holds the folder.
+    lock = folder_lock(output_dir, "the run") if distribution.is_chief else contextlib.nullcontext()
+    with lock:
+        with distribution.scope():
+            model, history = _train_stages(run, output_dir, variant, staged, weights, dtype_policy, width)
+        if not (evaluate and distribution.is_chief):
+            return TrainingReport(model, history, output_dir)
+        if distribution.processes > 1:
+            model = process_local_copy(model)
+        return write_report(model, history, recipe, val_source, output_dir, verbose=1 if verbose else 0)
 
 
 def _train_stages(run, output_dir, variant, staged, weights, dtype_policy, width):

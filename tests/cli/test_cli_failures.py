@@ -16,6 +16,7 @@ import pytest
 from pwoc3d_keras.cli import main
 from pwoc3d_keras.io.atomic import TEMPORARY_PREFIX
 from pwoc3d_keras.io.flo import write_flo
+from pwoc3d_keras.io.folder_lock import folder_lock
 from pwoc3d_keras.training.callbacks import save_network_weights
 from small_networks import small_model
 
@@ -168,3 +169,17 @@ def test_a_killed_export_leaves_temporaries_the_next_export_removes(tmp_path, we
     assert main(["export", str(weights), "-o", str(models / "pwoc3d" / "2.keras"), "--format", "keras"]) == 0
     assert sorted(os.listdir(models)) == ["pwoc3d", "pwoc3d.keras"]
     assert os.listdir(models / "pwoc3d") == ["2.keras"]
+
+
+def test_a_folder_another_process_writes_into_exits_2_and_is_left_alone(tmp_path, capsys, weights, images):
+    """The lock is the folder's own (io/folder_lock.py); here this process holds it, as a second run would find it."""
+    busy = tmp_path / "busy"
+    with folder_lock(busy, "the test"):
+        assert main(["train", "--output", str(busy), "--variant", "basic", "--epochs", "1",
+                     "--steps-per-epoch", "1", "--batch-size", "1", "--time-budget", "0"]) == 2
+        assert main(["predict", str(weights), *images, "-o", str(busy)]) == 2
+        assert main(["export", str(weights), "-o", str(busy / "model.keras"), "--format", "keras"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert [line.split(": error: ")[0] for line in err] == ["pwoc3d train", "pwoc3d predict", "pwoc3d export"]
+    assert all(f"{busy} is in use: process {os.getpid()} is writing there" in line for line in err)
+    assert os.listdir(busy) == []
