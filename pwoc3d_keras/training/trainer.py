@@ -36,13 +36,16 @@ from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.io.atomic import check_output_folder
 from pwoc3d_keras.io.folder_lock import folder_lock
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, load_pwoc3d
-from pwoc3d_keras.training.callbacks import ProgressBar, TimeBudget, training_callbacks
+from pwoc3d_keras.models.precision import resolve_policy
+from pwoc3d_keras.training import backup
+from pwoc3d_keras.training.callbacks import BACKUP_FOLDER, ProgressBar, TimeBudget, training_callbacks
 from pwoc3d_keras.training.distribution import Distribution, make_distribution
 from pwoc3d_keras.training.losses import FineTuningLoss, multiscale_loss
 from pwoc3d_keras.training.metrics import scene_flow_metrics
 from pwoc3d_keras.training.pipeline import make_dataset
 from pwoc3d_keras.training.recipes import FINE_TUNING_LOSS, TrainingRecipe, get_recipe
 from pwoc3d_keras.training.report import TrainingReport, write_report
+from pwoc3d_keras.training.run_settings import check_run_settings, run_settings
 from pwoc3d_keras.training.sources import recipe_sources
 from pwoc3d_keras.training.staging import copy_shared_weights
 from pwoc3d_keras.training.threads import set_intra_op_threads
@@ -311,6 +314,8 @@ def train(
     # Only the chief writes, so only the chief holds the folder.
     lock = folder_lock(output_dir, "the run") if distribution.is_chief else contextlib.nullcontext()
     with lock:
+        settings = run_settings(recipe, variant, staged, resolve_policy(dtype_policy), distribution, width)
+        check_run_settings(output_dir, settings, write=distribution.is_chief)
         with distribution.scope():
             model, history = _train_stages(run, output_dir, variant, staged, weights, dtype_policy, width)
         if not (evaluate and distribution.is_chief):
@@ -320,12 +325,19 @@ def train(
         return write_report(model, history, recipe, val_source, output_dir, verbose=1 if verbose else 0)
 
 
+def _first_backup(folder):
+    """The newest backed-up generation in `folder` (or the error of a damaged one), None if it has none."""
+    return next(backup.committed_generations(folder), None)
+
+
 def _train_stages(run, output_dir, variant, staged, weights, dtype_policy, width):
     recipe = run.recipe
-    first_epoch = 0
+    first_epoch = (recipe.stage_one_epochs or recipe.epochs // 2) if staged else 0
+    # Once the full stage has backed up an epoch, the first stage is over: a
+    # rerun, one with more epochs too, resumes the full model from its backup.
+    staged = staged and _first_backup(os.path.join(output_dir, BACKUP_FOLDER)) is None
     model = build_model("fpn" if staged else variant, recipe.mean_pixel, weights, dtype_policy, width)
     if staged:
-        first_epoch = recipe.stage_one_epochs or recipe.epochs // 2
         # The first stage's own deadline keeps time for the second, so a slow
         # machine still ends with the occlusion-aware model.
         stage_budget = None
