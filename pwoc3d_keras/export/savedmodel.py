@@ -6,6 +6,7 @@ import os
 import keras
 
 from pwoc3d_keras.export.serving import (
+    checked_images,
     input_specs,
     require_pwoc3d,
     require_tensorflow,
@@ -22,7 +23,8 @@ def write_saved_model(model, path):
     returns "scene_flow" (and "occlusion" for the full variant), see
     `pwoc3d_keras.export.serving`. The folder is self-contained:
     `tf.saved_model.load(path).signatures["serving_default"](**images)` needs
-    neither Keras nor this package. The graph computes in the model's dtype
+    neither Keras nor this package, and it refuses images that PWOC-3D does
+    not take (`serving.checked_images`). The graph computes in the model's dtype
     policy (its convolutions in bfloat16 or float16 under a mixed one). Needs
     the TensorFlow backend; our layers
     compute sizes with tensor ops, so one trace serves every image size.
@@ -35,9 +37,9 @@ def write_saved_model(model, path):
     archive = keras.export.ExportArchive()
     archive.track(model)
 
-    @tf.function(input_signature=[input_specs()])
+    @tf.function(input_signature=[input_specs(shape=None)])
     def serve(images):
-        return serving_outputs(model, images)
+        return serving_outputs(model, checked_images(images))
 
     archive.add_endpoint(SIGNATURE, serve)
     try:

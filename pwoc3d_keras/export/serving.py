@@ -17,6 +17,7 @@ preprocessing and outputs are float32 layers).
 
 import keras
 
+from pwoc3d_keras.constants import SIZE_MULTIPLE
 from pwoc3d_keras.contract import IMAGE_KEYS, PRED_OCCLUSION, PRED_SCENE_FLOW
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.models import PWOC3D
@@ -32,11 +33,52 @@ def require_tensorflow(what):
         )
 
 
-def input_specs():
-    """One `tf.TensorSpec` per image, named after it, dynamic batch and size."""
+# What each image is; the graph is traced for it.
+IMAGE_SHAPE = (None, None, None, 3)
+
+
+def input_specs(shape=IMAGE_SHAPE):
+    """One `tf.TensorSpec` per image, named after it: by default dynamic batch and size.
+
+    `shape=None` leaves the rank open too, for a graph that checks it itself
+    (`checked_images`): TensorFlow takes a signature's shapes as given and
+    does not check them when it is called.
+    """
     import tensorflow as tf
 
-    return {key: tf.TensorSpec((None, None, None, 3), tf.float32, name=key) for key in IMAGE_KEYS}
+    return {key: tf.TensorSpec(shape, tf.float32, name=key) for key in IMAGE_KEYS}
+
+
+def checked_images(images):
+    """`images` (a dict keyed by IMAGE_KEYS), passed on only once they satisfy what PWOC-3D takes.
+
+    Graph-side checks, for servers that call the graph without the Python
+    model's own: each image (batch, height, width, 3), the four of one batch
+    and size, a batch of at least one, height and width of at least
+    `SIZE_MULTIPLE`. A call that breaks one fails with an InvalidArgumentError
+    whose message says which. `images` may be of unknown rank
+    (`input_specs(shape=None)`); the result has `IMAGE_SHAPE`.
+    """
+    import tensorflow as tf
+
+    # "Shape of tensor right_t1 [64,64,3] is not compatible with expected shape
+    # [?,?,?,3]" for a wrong rank or channel count; from here on the graph
+    # knows the shape it was checked to have.
+    images = {key: tf.ensure_shape(images[key], IMAGE_SHAPE, name=key) for key in IMAGE_KEYS}
+    reference = tf.shape(images[IMAGE_KEYS[0]])
+    checks = [
+        tf.debugging.assert_equal(
+            tf.shape(images[key])[:3], reference[:3],
+            message=f"the four images must have the same batch, height and width; {key} differs from {IMAGE_KEYS[0]}")
+        for key in IMAGE_KEYS[1:]
+    ]
+    checks += [
+        tf.debugging.assert_positive(reference[0], message="the batch is empty: give at least one sample"),
+        tf.debugging.assert_greater_equal(reference[1:3], SIZE_MULTIPLE,
+                                          message=f"height and width must be at least {SIZE_MULTIPLE} pixels"),
+    ]
+    with tf.control_dependencies(checks):
+        return {key: tf.identity(images[key]) for key in IMAGE_KEYS}
 
 
 def require_pwoc3d(model):

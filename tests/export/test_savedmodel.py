@@ -43,7 +43,7 @@ _SERVE = textwrap.dedent("""
     np.savez(outputs, **results)
     specs = signature.structured_input_signature[1]
     print(json.dumps({
-        "inputs": {name: [spec.shape.as_list(), spec.dtype.name] for name, spec in specs.items()},
+        "inputs": {name: [spec.shape.rank, spec.dtype.name] for name, spec in specs.items()},
         "outputs": sorted(signature.structured_outputs),
         "pwoc3d_imported": any(m == "pwoc3d_keras" or m.startswith("pwoc3d_keras.")
                                for m in sys.modules),
@@ -78,7 +78,8 @@ def model(recipe_model):
 
 def test_signature_has_the_named_dynamic_inputs_and_needs_no_pwoc3d(served):
     info, _, _ = served
-    assert info["inputs"] == {key: [[None, None, None, 3], "float32"] for key in IMAGE_KEYS}
+    # Any rank: the graph checks it, and everything else, itself (test_savedmodel_checks.py).
+    assert info["inputs"] == {key: [None, "float32"] for key in IMAGE_KEYS}
     assert info["outputs"] == ["occlusion", "scene_flow"]
     assert info["pwoc3d_imported"] is False
 
