@@ -17,6 +17,7 @@ Every function here only reads; nothing is written.
 """
 
 import errno
+import os
 import pathlib
 import re
 from collections.abc import Sequence
@@ -135,9 +136,9 @@ def _kitti_samples(folder):
         paths = image_paths(
             lambda camera, time: folder / _KITTI_IMAGE_FOLDERS[camera] / f"{frame}_{10 + time}.png"
         )
-        missing = [str(path) for path in paths.values() if not path.is_file()]
+        missing = [_why_unreadable(path) for path in paths.values() if not path.is_file()]
         if missing:
-            raise PWOC3DError(f"KITTI frame {frame}_10 is incomplete: missing {', '.join(missing)}")
+            raise PWOC3DError(f"KITTI frame {frame}_10 is incomplete: {'; '.join(missing)}")
         samples.append(SampleFiles(f"{frame}_10", paths))
     return samples
 
@@ -159,11 +160,37 @@ def _sequence_samples(folder):
     return samples
 
 
+def _why_unreadable(path):
+    """What keeps `path` from being read as a frame: a missing file, a symlink loop or a broken symlink."""
+    if path.is_symlink():
+        try:
+            path.resolve(strict=True)
+        except FileNotFoundError:
+            return f"{path} is a symlink to {os.readlink(path)}, which does not exist"
+        except (OSError, RuntimeError):
+            # RuntimeError: Python before 3.13 reports a loop so.
+            return f"{path} is a symlink loop"
+    if path.exists():
+        return f"{path} is not a file"
+    return f"missing {path}"
+
+
 def _frame_names(folder):
-    """Names of the visible files in `folder`, in natural order."""
+    """Names of the visible files in `folder`, in natural order.
+
+    A visible entry that is a symlink but no readable file (a loop, a
+    broken link) is an error naming it, never a frame dropped silently.
+    """
     if not folder.is_dir():
         raise FileNotFoundError(errno.ENOENT, "sequence folder not found", str(folder))
-    names = [path.name for path in folder.iterdir() if path.is_file() and not path.name.startswith(".")]
+    names = []
+    for path in folder.iterdir():
+        if path.name.startswith("."):
+            continue
+        if path.is_file():
+            names.append(path.name)
+        elif path.is_symlink():
+            raise PWOC3DError(f"{folder}: frame {path.name} cannot be read: {_why_unreadable(path)}")
     return sorted(names, key=_natural_key)
 
 

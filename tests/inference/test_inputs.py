@@ -56,6 +56,33 @@ def test_kitti_frame_without_its_partner_is_named(tmp_path):
         discover_samples([tmp_path])
 
 
+@pytest.mark.parametrize("link, why", [
+    ("000000_11.png", "is a symlink loop"),
+    ("nowhere.png", "is a symlink to nowhere.png, which does not exist"),
+])
+def test_a_kitti_frame_that_is_a_bad_symlink_is_named_as_one(tmp_path, link, why):
+    _kitti_tree(tmp_path, [0])
+    frame = tmp_path / "image_3" / "000000_11.png"
+    frame.unlink()
+    frame.symlink_to(link)
+    with pytest.raises(PWOC3DError, match=f"000000_10 is incomplete: {frame} {why}"):
+        discover_samples([tmp_path])
+
+
+@pytest.mark.parametrize("loop", [["frame2.png"], ["frame2b.png", "frame2.png"]])
+def test_a_sequence_frame_in_a_symlink_loop_is_named_not_dropped(tmp_path, loop):
+    for name in ("frame1.png", "frame3.png"):
+        _image(tmp_path / "left" / name)
+        _image(tmp_path / "right" / name)
+    _image(tmp_path / "right" / "frame2.png")
+    # frame2.png -> frame2.png, or frame2.png -> frame2b.png -> frame2.png.
+    names = ["frame2.png", *loop]
+    for name, target in zip(names, names[1:]):
+        (tmp_path / "left" / name).symlink_to(target)
+    with pytest.raises(PWOC3DError, match=r"frame frame2b?\.png cannot be read: .* is a symlink loop"):
+        discover_samples([tmp_path])
+
+
 def test_sequence_pairs_consecutive_frames_in_natural_order(tmp_path):
     for name in ("frame10.png", "frame2.png", "frame1.png"):
         _image(tmp_path / "left" / name)
