@@ -33,6 +33,9 @@ from pwoc3d_keras.models.context_network import LAYERS as CONTEXT_LAYERS
 from pwoc3d_keras.models.feature_pyramid import ENCODER
 from pwoc3d_keras.models.pwoc3d import WARPED
 
+# The one data shard of the checkpoints the authors wrote, beside `prefix.index`.
+CHECKPOINT_DATA_SUFFIX = ".data-00000-of-00001"
+
 FEATURE_PYRAMID_ORDER = [name for name, _, _ in ENCODER] + ["pyramid_top"] + [
     name
     for level in (5, 4, 3, 2)
@@ -147,7 +150,7 @@ def resolve_checkpoint(path):
         if prefix is None:
             raise CheckpointError(f"no TensorFlow checkpoint found in folder {path}")
         return prefix
-    for suffix in (".index", ".data-00000-of-00001"):
+    for suffix in (".index", CHECKPOINT_DATA_SUFFIX):
         if path.endswith(suffix):
             return path[: -len(suffix)]
     return path
@@ -177,7 +180,7 @@ def read_checkpoint(path):
         except Exception as error:  # noqa: BLE001 - the reader's failures have no common type
             reason = str(error).splitlines()[0] if str(error) else ""
             raise CheckpointError(
-                f"cannot read TensorFlow checkpoint {prefix}: {prefix}.data-00000-of-00001 is truncated or "
+                f"cannot read TensorFlow checkpoint {prefix}: {prefix}{CHECKPOINT_DATA_SUFFIX} is truncated or "
                 f"damaged (reading {key}: {type(error).__name__}: {reason})"
             ) from error
     return tensors

@@ -5,21 +5,24 @@ each holding TF2 checkpoints (`pwoc3d-kitti.index` + `.data-*`, perhaps also
 a `-noocc` checkpoint without the occlusion estimators) in a folder layout
 they do not document, and no checksum. So:
 
-- the zip is downloaded (`keras.utils.get_file`) into a fresh temporary
-  folder inside the cache (`io.atomic.make_temporary`, swept once its
-  process is dead), never onto its final name: Keras writes straight to its
-  target and, with no hash to check, would take a file left by a killed
-  process for a cached one;
-- it must pass `zipfile`'s CRC check, hold `<stem>.index` somewhere, and
-  that checkpoint must pass the converter's key check (every key of the
-  variant, each of the right shape) — the integrity check we have;
+- the zip is downloaded (`download.download`, at most `max_bytes` of the
+  entry, whatever the server announces) into a fresh temporary folder
+  inside the cache (`io.atomic.make_temporary`, swept once its process is
+  dead), never onto its final name, so that a file left by a killed process
+  is never taken for a cached one;
+- every member must have a path inside the archive and be no symbolic link,
+  the checkpoint's two files `<stem>.index` and `<stem>.data-*` must declare
+  no more than `max_bytes` (`download.checked_members`); only those two are
+  extracted, each bounded and CRC-checked, and the checkpoint must pass the
+  converter's key check (every key of the variant, each of the right
+  shape) — the integrity check we have;
 - only then are the Keras weights `<stem>.weights.h5` written (atomically)
   and the zip renamed into the cache, so a later call finds either nothing
   (and retries cleanly) or a checked result, and never touches the network
   again.
 
 The cache is `<Keras home>/models/pwoc3d/`, the Keras home being
-`$KERAS_HOME` or `~/.keras`, as for every `keras.utils.get_file` download.
+`$KERAS_HOME` or `~/.keras`, as for Keras' own downloads.
 """
 
 import dataclasses
@@ -28,13 +31,12 @@ import pathlib
 import shutil
 import zipfile
 
-import keras
-
 from pwoc3d_keras.errors import CheckpointError, DownloadError, PWOC3DError
 from pwoc3d_keras.io.atomic import atomic_path, make_temporary
 from pwoc3d_keras.io.keras_weights import write_weights
-from pwoc3d_keras.models.checkpoint import assign_checkpoint, read_checkpoint
+from pwoc3d_keras.models.checkpoint import CHECKPOINT_DATA_SUFFIX, assign_checkpoint, read_checkpoint
 from pwoc3d_keras.models.config import PWOC3DConfig
+from pwoc3d_keras.models.download import checked_members, download, extract
 from pwoc3d_keras.models.pwoc3d import PWOC3D
 
 KITTI_URL = "https://cloud.dfki.de/owncloud/index.php/s/DEqe5SQCxSGWRkQ/download"
@@ -43,11 +45,19 @@ FT3D_URL = "https://cloud.dfki.de/owncloud/index.php/s/yjFg74FtrLaxZ8j/download"
 # (e.g. http://127.0.0.1:PORT/pwoc3d-kitti.zip) instead of the authors' server.
 TEST_BASE_URL_VARIABLE = "PWOC3D_TEST_ONLY_WEIGHTS_BASE_URL"
 WEIGHTS_SUFFIX = ".weights.h5"
+# The most a published zip, and the checkpoint extracted from it, may take.
+# The full network's float32 weights are 32 MB, 97 MB with Adam's two moments;
+# a zip with both variants and their moments about 170 MB. The authors do not
+# publish their zips' sizes; this leaves a margin of three over that.
+MAX_ZIP_BYTES = 512 * 2**20
 
 
 @dataclasses.dataclass(frozen=True)
 class PretrainedWeights:
-    """One published checkpoint: `stem`.index inside the zip `archive` served at `url`."""
+    """One published checkpoint: `stem`.index inside the zip `archive` served at `url`.
+
+    `max_bytes` bounds the download and the checkpoint extracted from it.
+    """
 
     name: str
     description: str
@@ -55,6 +65,7 @@ class PretrainedWeights:
     archive: str
     stem: str
     variant: str
+    max_bytes: int = MAX_ZIP_BYTES
 
 
 PRETRAINED = {
@@ -147,18 +158,17 @@ def pretrained_weights(name):
 
 
 def _download(entry, work):
-    """Download `entry`'s zip into the folder `work`; DownloadError on any failure."""
+    """Download `entry`'s zip into the folder `work` (at most `entry.max_bytes`); DownloadError on any failure."""
     url = download_url(entry)
+    path = work / entry.archive
     try:
-        # Keras raises a bare Exception for HTTP and URL errors.
-        path = keras.utils.get_file(fname=entry.archive, origin=url,
-                                    cache_dir=str(work), cache_subdir=str(work))
-    except Exception as error:  # noqa: BLE001 - see above
+        download(url, path, entry.max_bytes)
+    except DownloadError as error:
         raise DownloadError(
-            f"cannot download the PWOC-3D {entry.name!r} weights from {url} into "
-            f"{cache_folder()}: {error}. {manual_route(entry)}"
+            f"cannot download the PWOC-3D {entry.name!r} weights into {cache_folder()}: {error}. "
+            f"{manual_route(entry)}"
         ) from error
-    return pathlib.Path(path)
+    return path
 
 
 def _convert(entry, archive, work):
@@ -167,26 +177,27 @@ def _convert(entry, archive, work):
     source = f"the zip downloaded from {download_url(entry)}" if downloaded else str(archive)
     retry = ("Run the command again to download it anew." if downloaded
              else f"Delete or replace {archive}.")
+    files = (entry.stem + ".index", entry.stem + CHECKPOINT_DATA_SUFFIX)
+    extracted = work / "extracted"
+    extracted.mkdir()
     try:
         with zipfile.ZipFile(archive) as zipped:
-            damaged = zipped.testzip()
             names = zipped.namelist()
-            if damaged is None:
-                zipped.extractall(work / "extracted", members=[
-                    name for name in names
-                    if pathlib.PurePosixPath(name).name.startswith(entry.stem + ".")])
+            members = checked_members(zipped, files, entry.max_bytes, source)
+            found = sorted(pathlib.PurePosixPath(info.filename).name for info in members)
+            if found != sorted(files):
+                held = ", ".join(name for name in names if name.endswith(".index")) or "none"
+                raise CheckpointError(f"{source} holds {found.count(files[0])} checkpoints named {entry.stem} "
+                                      f"with their data (expected one; its checkpoints: {held})")
+            for info in members:
+                extract(zipped, info, extracted)
     except (zipfile.BadZipFile, EOFError) as error:
-        raise DownloadError(f"{source} is not a complete zip ({error}); {retry} "
+        # BadZipFile also on a member whose CRC does not match its data.
+        raise DownloadError(f"{source} is not a complete, intact zip ({error}); {retry} "
                             f"{manual_route(entry)}") from error
-    if damaged is not None:
-        raise DownloadError(f"{source} is corrupt (CRC error in {damaged}); {retry} "
-                            f"{manual_route(entry)}")
-    indexes = sorted((work / "extracted").rglob(entry.stem + ".index"))
-    if len(indexes) != 1:
-        held = ", ".join(name for name in names if name.endswith(".index")) or "none"
-        raise CheckpointError(f"{source} holds {len(indexes)} checkpoints named {entry.stem} "
-                              f"(expected one; its checkpoints: {held})")
-    prefix = str(indexes[0])[: -len(".index")]
+    except DownloadError as error:
+        raise DownloadError(f"{error}. {retry} {manual_route(entry)}") from error
+    prefix = str(extracted / entry.stem)
     model = PWOC3D(PWOC3DConfig(variant=entry.variant))
     assign_checkpoint(model, read_checkpoint(prefix), source=f"checkpoint {entry.stem} in {source}")
     return model

@@ -53,6 +53,26 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
         mode = self.server_state.mode
         if mode == "serve":
             return super().do_GET()
+        if mode == "endless":
+            # No length, and data until the client hangs up.
+            self.send_response(200)
+            self.send_header("Content-Type", "application/zip")
+            self.end_headers()
+            try:
+                for _ in range(1 << 16):
+                    self.wfile.write(b"\0" * (1 << 16))
+            except (BrokenPipeError, ConnectionResetError):
+                pass
+            self.close_connection = True
+            return
+        if mode == "oversize":
+            # A length past any limit, announced before a few bytes.
+            self.send_response(200)
+            self.send_header("Content-Length", str(1 << 40))
+            self.end_headers()
+            self.wfile.write(b"PK")
+            self.close_connection = True
+            return
         body = pathlib.Path(self.directory, self.path.lstrip("/")).read_bytes()
         half = body[: len(body) // 2]
         self.send_response(200)
@@ -69,7 +89,9 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
 class WeightsServer:
     """Serve the files of `folder` at http://127.0.0.1:PORT/NAME until `stop()`.
 
-    `mode`: "serve" (the files), "interrupted" or "truncated" (see `_Handler`).
+    `mode`: "serve" (the files), "interrupted" or "truncated" (see `_Handler`),
+    "endless" (no length, data until the client hangs up) or "oversize" (a
+    length of 1 TiB announced).
     `requests` lists the paths asked for.
     """
 
