@@ -27,10 +27,11 @@ _TIMEOUT_SECONDS = 60
 def download(url, path, limit):
     """Stream `url` into the file `path`, at most `limit` bytes, with a progress bar.
 
-    Raises DownloadError naming the URL for a server that cannot be reached
-    or answers with an error, a length announced above `limit`, a body that
-    grows past it (announced or not), and one that ends before its announced
-    length. A disk that refuses the bytes raises its StorageError unchanged.
+    Raises DownloadError saying why (the caller names the URL) for a server
+    that cannot be reached or answers with an error, a length announced above
+    `limit`, a body that grows past it (announced or not), and one that ends
+    before its announced length. A disk that refuses the bytes raises its
+    StorageError unchanged.
     """
     request = urllib.request.Request(url, headers={"User-Agent": "pwoc3d-keras"})
     try:
@@ -38,15 +39,15 @@ def download(url, path, limit):
             announced = response.headers.get("Content-Length")
             announced = int(announced) if announced is not None and announced.isdigit() else None
             if announced is not None and announced > limit:
-                raise DownloadError(f"{url} announces {announced:,} bytes, more than the {limit:,} that its "
-                                    f"weights can take; refused, nothing kept")
+                raise DownloadError(f"the server announces {announced:,} bytes, more than the {limit:,} that "
+                                    f"these weights can take; refused, nothing kept")
             progress = keras.utils.Progbar(announced, unit_name="byte")
             received = 0
             while chunk := response.read(_CHUNK):
                 received += len(chunk)
                 if received > limit:
-                    raise DownloadError(f"{url} sent more than {limit:,} bytes, more than its weights can take; "
-                                        f"refused, nothing kept")
+                    raise DownloadError(f"the server sent more than {limit:,} bytes, more than these weights can "
+                                        f"take; refused, nothing kept")
                 f.write(chunk)
                 progress.update(received)
     except DownloadError:
@@ -54,11 +55,11 @@ def download(url, path, limit):
     except OSError as error:
         if is_storage_error(error) and not isinstance(error, urllib.error.URLError):
             raise
-        raise DownloadError(f"cannot download {url}: {error}") from error
+        raise DownloadError(str(error)) from error
     except (http.client.HTTPException, ValueError) as error:
-        raise DownloadError(f"cannot download {url}: {type(error).__name__}: {error}") from error
+        raise DownloadError(f"{type(error).__name__}: {error}") from error
     if announced is not None and received != announced:
-        raise DownloadError(f"the download from {url} is incomplete: {received:,} of {announced:,} bytes")
+        raise DownloadError(f"the transfer is incomplete: {received:,} of {announced:,} bytes")
 
 
 def checked_members(zipped, names, limit, source):

@@ -165,7 +165,7 @@ def _download(entry, work):
         download(url, path, entry.max_bytes)
     except DownloadError as error:
         raise DownloadError(
-            f"cannot download the PWOC-3D {entry.name!r} weights into {cache_folder()}: {error}. "
+            f"cannot download the PWOC-3D {entry.name!r} weights from {url} into {cache_folder()}: {error}. "
             f"{manual_route(entry)}"
         ) from error
     return path
@@ -193,7 +193,7 @@ def _convert(entry, archive, work):
                 extract(zipped, info, extracted)
     except (zipfile.BadZipFile, EOFError) as error:
         # BadZipFile also on a member whose CRC does not match its data.
-        raise DownloadError(f"{source} is not a complete, intact zip ({error}); {retry} "
+        raise DownloadError(f"{source} is not a complete zip, or it is corrupt ({error}); {retry} "
                             f"{manual_route(entry)}") from error
     except DownloadError as error:
         raise DownloadError(f"{error}. {retry} {manual_route(entry)}") from error

@@ -74,7 +74,7 @@ def test_download_converts_once_then_loads_offline(served, direct, keras_home, m
 
 
 def test_broken_downloads_leave_no_cache_and_a_retry_succeeds(served, direct, keras_home, monkeypatch):
-    for mode, reason in (("interrupted", "incomplete"), ("truncated", "not a complete, intact zip")):
+    for mode, reason in (("interrupted", "incomplete"), ("truncated", "not a complete zip")):
         with _serve(served, monkeypatch, mode) as server:
             with pytest.raises(DownloadError, match=reason) as raised:
                 load_pwoc3d("ft3d")
