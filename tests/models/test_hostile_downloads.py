@@ -9,8 +9,7 @@ import pytest
 
 from pwoc3d_keras.errors import DownloadError
 from pwoc3d_keras.models import load_pwoc3d, pretrained
-from pwoc3d_keras.models.pretrained import cache_folder
-from weights_server import WeightsServer
+from weights_server import cache_files, serve
 
 STEM = "pwoc3d-ft3d"
 ARCHIVE = "pwoc3d-ft3d.zip"
@@ -24,18 +23,6 @@ def keras_home(tmp_path, monkeypatch):
     monkeypatch.setitem(pretrained.PRETRAINED, "ft3d", dataclasses.replace(pretrained.PRETRAINED["ft3d"],
                                                                         max_bytes=LIMIT))
     return tmp_path / "keras-home"
-
-
-def _serve(folder, monkeypatch, mode="serve"):
-    server = WeightsServer(folder, mode)
-    for name, value in server.environment().items():
-        monkeypatch.setenv(name, value)
-    return server
-
-
-def _cache_files():
-    folder = cache_folder()
-    return sorted(p.name for p in folder.rglob("*")) if folder.exists() else []
 
 
 def _zip(folder, members):
@@ -58,21 +45,21 @@ def _zip(folder, members):
 ])
 def test_a_response_past_the_bound_is_cut_and_refused(tmp_path, keras_home, monkeypatch, mode, message):
     (tmp_path / ARCHIVE).write_bytes(b"PK")
-    with _serve(tmp_path, monkeypatch, mode) as server:
+    with serve(tmp_path, monkeypatch, mode) as server:
         with pytest.raises(DownloadError, match=message) as raised:
             load_pwoc3d("ft3d")
     assert f"{server.base_url}/{ARCHIVE}" in str(raised.value)
-    assert _cache_files() == []
+    assert cache_files() == []
 
 
 def test_a_zip_bomb_is_refused_from_its_central_directory(tmp_path, keras_home, monkeypatch):
     """10 MiB of zeros compress to 10 KB: the zip passes the transfer bound, its members declare past it."""
     _zip(tmp_path, {f"data/{STEM}.index": b"\0" * 10, f"data/{STEM}.data-00000-of-00001": b"\0" * (10 << 20)})
-    with _serve(tmp_path, monkeypatch):
+    with serve(tmp_path, monkeypatch):
         with pytest.raises(DownloadError, match=f"its checkpoint's members declare 10,485,770 bytes "
                                                 f"\\('data/{STEM}.data-00000-of-00001' 10,485,760\\), more than"):
             load_pwoc3d("ft3d")
-    assert _cache_files() == []
+    assert cache_files() == []
 
 
 @pytest.mark.parametrize("member, attributes, why", [
@@ -84,8 +71,8 @@ def test_a_zip_bomb_is_refused_from_its_central_directory(tmp_path, keras_home, 
 def test_a_member_outside_the_archive_or_a_link_is_refused_naming_it(tmp_path, keras_home, monkeypatch, member,
                                                                     attributes, why):
     _zip(tmp_path, {f"data/{STEM}.index": b"", member: (b"/etc/passwd", attributes)})
-    with _serve(tmp_path, monkeypatch):
+    with serve(tmp_path, monkeypatch):
         with pytest.raises(DownloadError, match=re.escape(f"holds the member {member!r}, {why}")):
             load_pwoc3d("ft3d")
-    assert _cache_files() == []
+    assert cache_files() == []
     assert not (tmp_path / "evil.txt").exists() and not (keras_home.parent / "evil.txt").exists()

@@ -12,7 +12,7 @@ import keras
 from pwoc3d_keras.errors import CheckpointError, DownloadError, PWOC3DError
 from pwoc3d_keras.models import load_pwoc3d
 from pwoc3d_keras.models.pretrained import FT3D_URL, KITTI_URL, TEST_BASE_URL_VARIABLE, cache_folder
-from weights_server import WeightsServer, write_published_zips
+from weights_server import cache_files, serve, write_published_zips
 
 pytestmark = [pytest.mark.multibackend, pytest.mark.large]
 
@@ -37,32 +37,20 @@ def keras_home(tmp_path, monkeypatch):
     return tmp_path / "keras-home"
 
 
-def _serve(folder, monkeypatch, mode="serve"):
-    server = WeightsServer(folder, mode)
-    for name, value in server.environment().items():
-        monkeypatch.setenv(name, value)
-    return server
-
-
 def _assert_weights_equal(model, expected):
     assert len(model.weights) == len(expected)
     for weight, array in zip(model.weights, expected):
         np.testing.assert_array_equal(keras.ops.convert_to_numpy(weight), array, err_msg=weight.path)
 
 
-def _cache_files():
-    folder = cache_folder()
-    return sorted(p.name for p in folder.rglob("*")) if folder.exists() else []
-
-
 def test_download_converts_once_then_loads_offline(served, direct, keras_home, monkeypatch):
-    with _serve(served, monkeypatch) as server:
+    with serve(served, monkeypatch) as server:
         model = load_pwoc3d("kitti")
         assert server.requests == ["/pwoc3d-kitti.zip"]
     assert cache_folder() == keras_home / "models" / "pwoc3d"
     assert model.pwoc3d_config.variant == "full"
     _assert_weights_equal(model, direct["occ"])
-    assert _cache_files() == ["pwoc3d-kitti.weights.h5", "pwoc3d-kitti.zip"]
+    assert cache_files() == ["pwoc3d-kitti.weights.h5", "pwoc3d-kitti.zip"]
 
     # The server is gone: both come from the cache (the -noocc one from the cached zip).
     _assert_weights_equal(load_pwoc3d("kitti"), direct["occ"])
@@ -70,24 +58,24 @@ def test_download_converts_once_then_loads_offline(served, direct, keras_home, m
     assert noocc.pwoc3d_config.variant == "fpn"
     _assert_weights_equal(noocc, direct["noocc"])
     assert server.requests == ["/pwoc3d-kitti.zip"]
-    assert _cache_files() == ["pwoc3d-kitti-noocc.weights.h5", "pwoc3d-kitti.weights.h5", "pwoc3d-kitti.zip"]
+    assert cache_files() == ["pwoc3d-kitti-noocc.weights.h5", "pwoc3d-kitti.weights.h5", "pwoc3d-kitti.zip"]
 
 
 def test_broken_downloads_leave_no_cache_and_a_retry_succeeds(served, direct, keras_home, monkeypatch):
     for mode, reason in (("interrupted", "incomplete"), ("truncated", "not a complete zip")):
-        with _serve(served, monkeypatch, mode) as server:
+        with serve(served, monkeypatch, mode) as server:
             with pytest.raises(DownloadError, match=reason) as raised:
                 load_pwoc3d("ft3d")
             assert server.requests == ["/pwoc3d-ft3d.zip"]
         assert f"{server.base_url}/pwoc3d-ft3d.zip" in str(raised.value), mode
-        assert _cache_files() == [], mode
-    with _serve(served, monkeypatch):
+        assert cache_files() == [], mode
+    with serve(served, monkeypatch):
         _assert_weights_equal(load_pwoc3d("ft3d"), direct["occ"])
-    assert _cache_files() == ["pwoc3d-ft3d.weights.h5", "pwoc3d-ft3d.zip"]
+    assert cache_files() == ["pwoc3d-ft3d.weights.h5", "pwoc3d-ft3d.zip"]
 
 
 def test_offline_error_names_the_url_the_cache_and_the_manual_route(served, keras_home, monkeypatch):
-    server = _serve(served, monkeypatch)
+    server = serve(served, monkeypatch)
     server.stop()
     with pytest.raises(DownloadError) as raised:
         load_pwoc3d("kitti")
@@ -97,7 +85,7 @@ def test_offline_error_names_the_url_the_cache_and_the_manual_route(served, kera
                  "pwoc3d-kitti.zip", "by hand", "pwoc3d convert",
                  str(keras_home / "models" / "pwoc3d" / "pwoc3d-kitti.weights.h5")):
         assert part in message
-    assert _cache_files() == []
+    assert cache_files() == []
 
 
 def test_authors_urls_unless_the_test_variable_is_set(keras_home, monkeypatch):
@@ -111,9 +99,9 @@ def test_authors_urls_unless_the_test_variable_is_set(keras_home, monkeypatch):
 
 
 def test_a_zip_without_the_checkpoint_names_what_it_holds(served, keras_home, monkeypatch):
-    with _serve(served, monkeypatch), pytest.raises(CheckpointError, match=r"its checkpoints: data/pwoc3d-ft3d\.index"):
+    with serve(served, monkeypatch), pytest.raises(CheckpointError, match=r"its checkpoints: data/pwoc3d-ft3d\.index"):
         load_pwoc3d("ft3d-noocc")
-    assert _cache_files() == []
+    assert cache_files() == []
 
 
 def test_a_corrupt_zip_in_the_cache_is_named_not_deleted(keras_home, monkeypatch):
@@ -122,7 +110,7 @@ def test_a_corrupt_zip_in_the_cache_is_named_not_deleted(keras_home, monkeypatch
     (cache_folder() / "pwoc3d-kitti.zip").write_bytes(b"PK\x03\x04 not a zip")
     with pytest.raises(DownloadError, match=f"{cache_folder() / 'pwoc3d-kitti.zip'} is not a complete zip"):
         load_pwoc3d("kitti")
-    assert _cache_files() == ["pwoc3d-kitti.zip"]
+    assert cache_files() == ["pwoc3d-kitti.zip"]
 
 
 def test_an_existing_path_wins_over_a_name(tmp_path, keras_home, monkeypatch):
@@ -132,4 +120,4 @@ def test_an_existing_path_wins_over_a_name(tmp_path, keras_home, monkeypatch):
         load_pwoc3d("kitti")
     with pytest.raises(FileNotFoundError, match="kitti, kitti-noocc, ft3d, ft3d-noocc"):
         load_pwoc3d("kitty")
-    assert _cache_files() == []
+    assert cache_files() == []

@@ -119,3 +119,19 @@ class WeightsServer:
 
     def __exit__(self, *exc):
         self.stop()
+
+
+def serve(folder, monkeypatch, mode="serve"):
+    """A `WeightsServer` of `folder` in `mode`, the package pointed at it through `monkeypatch`."""
+    server = WeightsServer(folder, mode)
+    for name, value in server.environment().items():
+        monkeypatch.setenv(name, value)
+    return server
+
+
+def cache_files():
+    """The names of everything in the published weights' cache folder, sorted."""
+    from pwoc3d_keras.models.pretrained import cache_folder
+
+    folder = cache_folder()
+    return sorted(p.name for p in folder.rglob("*")) if folder.exists() else []
