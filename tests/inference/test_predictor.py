@@ -30,14 +30,16 @@ def _samples(sizes):
 
 @pytest.mark.multibackend
 def test_batched_prediction_equals_one_by_one(model):
-    samples = _samples([(64, 128), (64, 64), (64, 128)])
+    # 70x130 runs at 64x128 as the others do, so JAX compiles the network's
+    # operations for one size only; the sizes still differ, as batches must.
+    samples = _samples([(64, 128), (70, 130), (64, 128)])
     batched = Predictor(model, batch_size=2).predict(samples)
     for sample, result in zip(samples, batched):
         (single,) = predict_scene_flow(model, [sample])
         assert set(result) == {"scene_flow", "occlusion"}
         height, width = sample["left_t0"].shape[:2]
         assert result["scene_flow"].shape == (height, width, 4)
-        assert result["occlusion"].shape == (height // 4, width // 4, 3)
+        assert result["occlusion"].shape == (16, 32, 3)  # level 2 of 64x128
         # Batched convolutions round differently, by about 1e-6 of the max; the
         # random network amplifies that at a few pixels (PyTorch, width 0.25:
         # 11 of 32,768 values by up to 1.3e-4 of the max).

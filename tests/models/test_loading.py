@@ -9,9 +9,6 @@ from pwoc3d_keras.errors import CheckpointError
 from pwoc3d_keras.models import PWOC3DConfig, load_pwoc3d, loading
 from small_networks import SMALL_WIDTH, small_model
 
-pytestmark = pytest.mark.multibackend
-
-
 @pytest.fixture
 def built(monkeypatch):
     """The configs of every PWOC3D the loader builds, in order."""
@@ -26,8 +23,13 @@ def built(monkeypatch):
     return configs
 
 
-@pytest.mark.parametrize("variant", ["basic", "fpn", "full"])
-@pytest.mark.parametrize("width", [SMALL_WIDTH, 0.5])
+# The variant and width are read off the file's shapes, the same on every
+# backend: one of the cases is loaded under each, all of them under TensorFlow.
+@pytest.mark.parametrize("variant, width", [
+    pytest.param("full", SMALL_WIDTH, marks=pytest.mark.multibackend),
+    *((variant, width) for variant in ("basic", "fpn", "full") for width in (SMALL_WIDTH, 0.5)
+      if (variant, width) != ("full", SMALL_WIDTH)),
+])
 def test_the_file_gives_variant_and_width_and_one_network_is_built(tmp_path, built, variant, width):
     saved = small_model(variant, width=width)
     saved.save_weights(tmp_path / "model.weights.h5")
@@ -38,6 +40,7 @@ def test_the_file_gives_variant_and_width_and_one_network_is_built(tmp_path, bui
         np.testing.assert_array_equal(keras.ops.convert_to_numpy(a), keras.ops.convert_to_numpy(b))
 
 
+@pytest.mark.multibackend
 def test_a_given_config_is_built_once_under_the_given_policy(tmp_path, built):
     small_model("fpn").save_weights(tmp_path / "fpn.weights.h5")
     config = PWOC3DConfig(variant="fpn", width=SMALL_WIDTH, rescale_output=True)
@@ -46,6 +49,7 @@ def test_a_given_config_is_built_once_under_the_given_policy(tmp_path, built):
     assert loaded.pwoc3d_config.rescale_output and loaded.pwoc3d_config.dtype_policy == "mixed_float16"
 
 
+@pytest.mark.multibackend
 def test_weights_of_another_network_are_refused_naming_the_file(tmp_path):
     inputs = keras.Input((8,))
     keras.Model(inputs, keras.layers.Dense(2)(inputs)).save_weights(tmp_path / "dense.weights.h5")

@@ -13,13 +13,13 @@ from pwoc3d_keras.training import callbacks as run_callbacks
 from pwoc3d_keras.training.recipes import get_recipe
 from pwoc3d_keras.training.run_settings import SETTINGS_FILE
 from pwoc3d_keras.training.trainer import STAGE_ONE_FOLDER, train
-from small_networks import FEW_STEPS_EAGERLY, SMALL_WIDTH
+from small_networks import SMALL_WIDTH
 
-pytestmark = pytest.mark.multibackend
+# Not multibackend: what is checked is the run folder's file, the same on every
+# backend (and a run to make one costs 40 s under JAX).
 
 TINY = get_recipe("synthetic", frame_size=(64, 64), synthetic_size=(4, 1), batch_size=1, steps_per_epoch=1)
-COMMON = dict(recipe=TINY, variant="basic", width=SMALL_WIDTH, verbose=0, run_eagerly=FEW_STEPS_EAGERLY,
-              evaluate=False)
+COMMON = dict(recipe=TINY, variant="basic", width=SMALL_WIDTH, verbose=0, run_eagerly=True, evaluate=False)
 
 
 def _log_epochs(folder):
