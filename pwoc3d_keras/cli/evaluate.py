@@ -29,9 +29,7 @@ def add_parser(subparsers):
 
 
 def run(args):
-    from pwoc3d_keras.evaluation.occlusion import format_occlusion_table
-    from pwoc3d_keras.evaluation.scene_flow import format_table
-    from pwoc3d_keras.evaluation.scoring import score
+    from pwoc3d_keras.evaluation.scoring import format_results, score
     from pwoc3d_keras.models import load_pwoc3d
     from pwoc3d_keras.training.sources import dataset_split
 
@@ -40,8 +38,5 @@ def run(args):
     frames = len(source) if args.limit is None else min(args.limit, len(source))
     print(f"scoring {args.weights} on {args.dataset} {args.split} ({frames} frames) in {args.precision}")
     results = score(model, source, limit=args.limit)
-    print(format_table(results))
-    occlusion = format_occlusion_table(results)
-    if occlusion:
-        print(f"\n{occlusion}")
+    print(format_results(results))
     return EXIT_OK

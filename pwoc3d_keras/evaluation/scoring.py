@@ -11,8 +11,8 @@ from pwoc3d_keras.contract import (
     PRED_OCCLUSION,
     PRED_SCENE_FLOW,
 )
-from pwoc3d_keras.evaluation.occlusion import OcclusionEvaluator
-from pwoc3d_keras.evaluation.scene_flow import SceneFlowEvaluator
+from pwoc3d_keras.evaluation.occlusion import OcclusionEvaluator, format_occlusion_table
+from pwoc3d_keras.evaluation.scene_flow import SceneFlowEvaluator, format_table
 from pwoc3d_keras.inference.predictor import Predictor
 
 MODEL_ROW = "PWOC-3D"
@@ -66,3 +66,8 @@ def score(model, source, limit=None, methods=None, verbose=1):
     if occlusion is not None and occlusion.num_frames:
         results[MODEL_ROW].update(occlusion.results())
     return results
+
+
+def format_results(results):
+    """The text of `score`'s results: the scene-flow table and, where there are occlusion scores, theirs."""
+    return "\n\n".join(part for part in (format_table(results), format_occlusion_table(results)) if part)

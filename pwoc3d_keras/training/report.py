@@ -4,7 +4,7 @@
 Python API leaves the same files as `pwoc3d train`, which prints the
 report's `summary()`. The output folder then also holds:
 
-    results.txt          the tables of `summary_tables` (EPE, outlier rates, occlusion scores)
+    results.txt          the tables of `scoring.format_results` (EPE, outlier rates, occlusion scores)
     pictures/            `save_visualization` of the first validation sample
 """
 
@@ -12,10 +12,8 @@ import dataclasses
 import os
 
 from pwoc3d_keras.contract import GT_SCENE_FLOW, GT_VALID, PRED_OCCLUSION, PRED_SCENE_FLOW
-from pwoc3d_keras.evaluation.occlusion import format_occlusion_table
 from pwoc3d_keras.evaluation.opencv_baseline import OPENCV_ROW, opencv_scene_flow
-from pwoc3d_keras.evaluation.scene_flow import format_table
-from pwoc3d_keras.evaluation.scoring import score
+from pwoc3d_keras.evaluation.scoring import format_results, score
 from pwoc3d_keras.inference.predictor import Predictor
 from pwoc3d_keras.io.atomic import atomic_open
 from pwoc3d_keras.training.callbacks import BEST_WEIGHTS, TRAINING_LOG, tensorboard_available
@@ -70,11 +68,6 @@ class TrainingReport:
         return "\n".join(lines)
 
 
-def summary_tables(results):
-    """The scene-flow table and, where the results have occlusion scores, the occlusion table."""
-    return "\n\n".join(part for part in (format_table(results), format_occlusion_table(results)) if part)
-
-
 def write_report(model, history, recipe, val_source, output_dir, verbose=1):
     """Score `model` on `val_source`, write `results.txt` and the pictures; the `TrainingReport`.
 
@@ -84,7 +77,7 @@ def write_report(model, history, recipe, val_source, output_dir, verbose=1):
     """
     baseline = {OPENCV_ROW: opencv_scene_flow} if recipe.dataset == "synthetic" else None
     results = score(model, val_source, methods=baseline, verbose=verbose)
-    table = summary_tables(results)
+    table = format_results(results)
     with atomic_open(os.path.join(output_dir, RESULTS_FILE), "w") as f:
         f.write(table + "\n")
     sample = val_source[0]
