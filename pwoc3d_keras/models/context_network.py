@@ -19,10 +19,13 @@ def context_network(dtype_policy, input_channels, width=1.0):
     Output: (batch, h, w, 4), the residual; refined = estimate + residual.
     Input and output are in the compute dtype of `dtype_policy`.
     """
-    inputs = keras.Input(shape=(None, None, input_channels), name="features_and_estimate",
-                         dtype=compute_dtype(dtype_policy))
-    x = inputs
-    for index, (filters, dilation) in enumerate(LAYERS, start=1):
-        x = conv(scaled(filters, width), f"conv{index}", dtype_policy, dilation_rate=dilation)(x)
-    residual = conv(4, f"conv{len(LAYERS) + 1}", dtype_policy, activation=None)(x)
-    return sub_network(inputs, residual, "context_network", dtype_policy)
+    name = "context_network"
+    # Under its own name: see `sub_network`.
+    with keras.name_scope(name):
+        inputs = keras.Input(shape=(None, None, input_channels), name="features_and_estimate",
+                             dtype=compute_dtype(dtype_policy))
+        x = inputs
+        for index, (filters, dilation) in enumerate(LAYERS, start=1):
+            x = conv(scaled(filters, width), f"conv{index}", dtype_policy, dilation_rate=dilation)(x)
+        residual = conv(4, f"conv{len(LAYERS) + 1}", dtype_policy, activation=None)(x)
+        return sub_network(inputs, residual, name, dtype_policy)

@@ -36,20 +36,22 @@ def feature_pyramid_network(dtype_policy, feature_pyramid=True, width=1.0, name=
     C = 196, 128, 96, 64, 32 (times `width`, see `PWOC3DConfig.width`), all
     in the compute dtype of `dtype_policy`.
     """
-    image = keras.Input(shape=(None, None, 3), name="image", dtype=compute_dtype(dtype_policy))
-    encoded = {}
-    x = image
-    for layer_name, channels, stride in ENCODER:
-        x = conv(scaled(channels, width), layer_name, dtype_policy, strides=stride)(x)
-        encoded[layer_name] = x
-    if not feature_pyramid:
-        levels = [encoded["conv6b"]] + [encoded[skip] for skip, _ in SKIPS]
-        return sub_network(image, levels, name, dtype_policy)
+    # Under its own name: see `sub_network`.
+    with keras.name_scope(name):
+        image = keras.Input(shape=(None, None, 3), name="image", dtype=compute_dtype(dtype_policy))
+        encoded = {}
+        x = image
+        for layer_name, channels, stride in ENCODER:
+            x = conv(scaled(channels, width), layer_name, dtype_policy, strides=stride)(x)
+            encoded[layer_name] = x
+        if not feature_pyramid:
+            levels = [encoded["conv6b"]] + [encoded[skip] for skip, _ in SKIPS]
+            return sub_network(image, levels, name, dtype_policy)
 
-    levels = [conv(scaled(196, width), "pyramid_top", dtype_policy, kernel_size=1)(encoded["conv6b"])]
-    for level, (skip, channels) in zip(range(5, 1, -1), SKIPS):
-        channels = scaled(channels, width)
-        upsampled = upconv(channels, f"upsample_{level + 1}_to_{level}", dtype_policy)(levels[-1])
-        merged = keras.layers.Add(name=f"merge_{level}", dtype=dtype_policy)([upsampled, encoded[skip]])
-        levels.append(conv(channels, f"refine_{level}", dtype_policy)(merged))
-    return sub_network(image, levels, name, dtype_policy)
+        levels = [conv(scaled(196, width), "pyramid_top", dtype_policy, kernel_size=1)(encoded["conv6b"])]
+        for level, (skip, channels) in zip(range(5, 1, -1), SKIPS):
+            channels = scaled(channels, width)
+            upsampled = upconv(channels, f"upsample_{level + 1}_to_{level}", dtype_policy)(levels[-1])
+            merged = keras.layers.Add(name=f"merge_{level}", dtype=dtype_policy)([upsampled, encoded[skip]])
+            levels.append(conv(channels, f"refine_{level}", dtype_policy)(merged))
+        return sub_network(image, levels, name, dtype_policy)

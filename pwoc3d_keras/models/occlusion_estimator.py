@@ -32,17 +32,19 @@ def occlusion_estimator(level, input_channels, dtype_policy, width=1.0):
     A new estimator's mask is sigmoid(`VISIBLE_LOGIT`) everywhere (zero kernel).
     Input and outputs are in the compute dtype of `dtype_policy`.
     """
-    inputs = keras.Input(shape=(None, None, input_channels), name="features_and_warped",
-                         dtype=compute_dtype(dtype_policy))
-    x = inputs
-    for index, filters in enumerate((128, 96, 64, 32), start=1):
-        x = conv(scaled(filters, width), f"conv{index}", dtype_policy)(x)
-    features = conv(scaled(16, width), "conv_features", dtype_policy)(x)
-    mask = conv(1, "conv_mask", dtype_policy, activation="sigmoid", kernel_initializer="zeros",
-                bias_initializer=keras.initializers.Constant(VISIBLE_LOGIT))(features)
     name = f"occlusion_estimator_{level}"
-    if level == 2:
-        return sub_network(inputs, mask, name, dtype_policy)
-    up_feat = upconv(1, "upsample_features", dtype_policy, activation="sigmoid")(features)
-    up_mask = upconv(1, "upsample_mask", dtype_policy, activation="sigmoid")(mask)
-    return sub_network(inputs, [mask, up_feat, up_mask], name, dtype_policy)
+    # Under its own name: see `sub_network`.
+    with keras.name_scope(name):
+        inputs = keras.Input(shape=(None, None, input_channels), name="features_and_warped",
+                             dtype=compute_dtype(dtype_policy))
+        x = inputs
+        for index, filters in enumerate((128, 96, 64, 32), start=1):
+            x = conv(scaled(filters, width), f"conv{index}", dtype_policy)(x)
+        features = conv(scaled(16, width), "conv_features", dtype_policy)(x)
+        mask = conv(1, "conv_mask", dtype_policy, activation="sigmoid", kernel_initializer="zeros",
+                    bias_initializer=keras.initializers.Constant(VISIBLE_LOGIT))(features)
+        if level == 2:
+            return sub_network(inputs, mask, name, dtype_policy)
+        up_feat = upconv(1, "upsample_features", dtype_policy, activation="sigmoid")(features)
+        up_mask = upconv(1, "upsample_mask", dtype_policy, activation="sigmoid")(mask)
+        return sub_network(inputs, [mask, up_feat, up_mask], name, dtype_policy)

@@ -41,6 +41,13 @@ def sub_network(inputs, outputs, name, dtype_policy):
     Keras builds a functional model with the global policy and offers no
     argument for it; its layers carry their own. Setting it makes the model
     say what it computes in (and it is what `compile` reads to add loss scaling).
+
+    Build the sub-network's layers inside `keras.name_scope(name)`: their
+    weights' paths then start with `name/` and are unique in the whole model
+    (estimators of every level share layer names such as `conv1`). PyTorch
+    registers a model's parameters by path, so with repeated paths it keeps one
+    weight per path and `zero_grad` leaves the others' gradients to add up
+    across training steps.
     """
     model = keras.Model(inputs, outputs, name=name)
     model.dtype_policy = dtype_policy

@@ -28,20 +28,22 @@ def scene_flow_estimator(level, input_channels, dtype_policy, width=1.0):
 
     Input and outputs are in the compute dtype of `dtype_policy`.
     """
-    inputs = keras.Input(shape=(None, None, input_channels), name="cost_and_features",
-                         dtype=compute_dtype(dtype_policy))
-    x = inputs
-    for index, filters in enumerate((128, 128, 96, 64), start=1):
-        x = conv(scaled(filters, width), f"conv{index}", dtype_policy)(x)
-    features = conv(scaled(FEATURES, width), "conv_features", dtype_policy)(x)
-    estimate = conv(4, "conv_estimate", dtype_policy, activation=None)(features)
     name = f"scene_flow_estimator_{level}"
-    if level == 2:
-        return sub_network(inputs, [features, estimate], name, dtype_policy)
-    # Bilinear at initialisation, so that from the first step every level
-    # warps by the estimate of the level above rather than by a random mix of
-    # its four channels (the estimates are in full-resolution units: no scale).
-    up_flow = upconv(4, "upsample_estimate", dtype_policy, activation=None,
-                     kernel_initializer=BilinearUpsampling())(estimate)
-    up_feature = upconv(4, "upsample_features", dtype_policy, activation=None)(features)
-    return sub_network(inputs, [estimate, up_flow, up_feature], name, dtype_policy)
+    # Under its own name: see `sub_network`.
+    with keras.name_scope(name):
+        inputs = keras.Input(shape=(None, None, input_channels), name="cost_and_features",
+                             dtype=compute_dtype(dtype_policy))
+        x = inputs
+        for index, filters in enumerate((128, 128, 96, 64), start=1):
+            x = conv(scaled(filters, width), f"conv{index}", dtype_policy)(x)
+        features = conv(scaled(FEATURES, width), "conv_features", dtype_policy)(x)
+        estimate = conv(4, "conv_estimate", dtype_policy, activation=None)(features)
+        if level == 2:
+            return sub_network(inputs, [features, estimate], name, dtype_policy)
+        # Bilinear at initialisation, so that from the first step every level
+        # warps by the estimate of the level above rather than by a random mix of
+        # its four channels (the estimates are in full-resolution units: no scale).
+        up_flow = upconv(4, "upsample_estimate", dtype_policy, activation=None,
+                         kernel_initializer=BilinearUpsampling())(estimate)
+        up_feature = upconv(4, "upsample_features", dtype_policy, activation=None)(features)
+        return sub_network(inputs, [estimate, up_flow, up_feature], name, dtype_policy)

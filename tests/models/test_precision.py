@@ -154,6 +154,7 @@ def test_half_precision_stays_within_its_bound_of_float32(policy, recipe_checkpo
 @pytest.mark.parametrize("policy", sorted(MIXED))
 def test_fit_lowers_the_loss(policy):
     """Ten steps on one fixed 64x64 batch at a high rate overfit it; float16 gets loss scaling."""
+    keras.utils.set_random_seed(0)
     recipe = get_recipe("synthetic", learning_rates=(1e-3,), boundary_epochs=(), schedule="piecewise")
     model = small_model("basic", dtype_policy=policy)
     source = dataset_split("synthetic", "train", synthetic_shape=(1, 64, 64))

@@ -88,6 +88,21 @@ def test_one_feature_tower_serves_all_four_images(small):
     assert towers == [tower]
 
 
+def test_every_weight_has_a_path_of_its_own(small, tmp_path):
+    """PyTorch registers a model's parameters by weight path: a repeated path
+    leaves weights unregistered, and `zero_grad` then lets their gradients add
+    up from step to step (float16 loss scaling never recovers from one overflow)."""
+    small.save(tmp_path / "pwoc3d.keras")
+    inputs = {key: keras.Input((None, None, 3), name=key) for key in IMAGE_KEYS}
+    user = keras.Model(inputs, PWOC3DLayer(small_config("fpn"))(inputs))
+    for model in (small, keras.saving.load_model(tmp_path / "pwoc3d.keras"), user):
+        paths = [weight.path for weight in model.weights]
+        assert len(set(paths)) == len(paths), sorted(p for p in paths if paths.count(p) > 1)[:4]
+        if keras.backend.backend() == "torch":
+            registered = {id(parameter) for parameter in model.parameters()}
+            assert registered == {id(weight.value) for weight in model.weights}
+
+
 def test_a_list_in_image_key_order_equals_the_dict(small):
     images = random_images()
     as_dict = small(images)[PRED_SCENE_FLOW]
