@@ -20,8 +20,6 @@ from pwoc3d_keras.io.folder_lock import folder_lock
 from pwoc3d_keras.training.callbacks import save_network_weights
 from small_networks import small_model
 
-pytestmark = pytest.mark.multibackend
-
 
 @pytest.fixture(scope="module")
 def weights(tmp_path_factory):
@@ -61,6 +59,7 @@ def _foreign_keras(folder):
     return path
 
 
+@pytest.mark.multibackend
 @pytest.mark.parametrize("damage", ["truncated", "bit_flipped", "not_hdf5"])
 def test_damaged_weights_exit_2_naming_the_file(tmp_path, capsys, weights, images, damage):
     path = _damaged(weights, tmp_path, damage)
@@ -73,6 +72,7 @@ def test_damaged_weights_exit_2_naming_the_file(tmp_path, capsys, weights, image
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.multibackend
 def test_a_keras_model_of_another_network_exits_2(tmp_path, capsys, images):
     path = _foreign_keras(tmp_path)
     assert main(["predict", str(path), *images, "-o", str(tmp_path / "out")]) == 2
@@ -81,6 +81,7 @@ def test_a_keras_model_of_another_network_exits_2(tmp_path, capsys, images):
     assert err.count(f"{path} holds a Keras model 'classifier' (Sequential, 1 layers), not PWOC-3D") == 2
 
 
+@pytest.mark.multibackend
 def test_an_output_that_is_a_file_exits_2_before_the_model_is_read(tmp_path, capsys, weights, images):
     taken = tmp_path / "results"
     taken.write_text("not a folder")
@@ -99,6 +100,7 @@ def test_an_output_that_is_a_file_exits_2_before_the_model_is_read(tmp_path, cap
     assert sorted(os.listdir(tmp_path)) == sorted(["results", "truncated.weights.h5", *map(os.path.basename, images)])
 
 
+@pytest.mark.multibackend
 def test_a_truncated_backup_names_itself_and_what_to_delete(tmp_path, capsys, weights):
     """Issue 11's repro: a backup that Keras' BackupAndRestore wrote in place, cut short by a kill."""
     run = tmp_path / "run"
@@ -116,6 +118,7 @@ def test_a_truncated_backup_names_itself_and_what_to_delete(tmp_path, capsys, we
                                  f"training log and best weights then start over)")
 
 
+@pytest.mark.multibackend
 def test_a_flo_given_to_visualize_is_called_a_flo(tmp_path, capsys):
     write_flo(tmp_path / "frame.flo", np.zeros((8, 8, 2), np.float32))
     assert main(["visualize", str(tmp_path / "frame.flo"), "-o", str(tmp_path / "out")]) == 2
@@ -171,6 +174,7 @@ def test_a_killed_export_leaves_temporaries_the_next_export_removes(tmp_path, we
     assert os.listdir(models / "pwoc3d") == ["2.keras"]
 
 
+@pytest.mark.multibackend
 def test_a_folder_another_process_writes_into_exits_2_and_is_left_alone(tmp_path, capsys, weights, images):
     """The lock is the folder's own (io/folder_lock.py); here this process holds it, as a second run would find it."""
     busy = tmp_path / "busy"

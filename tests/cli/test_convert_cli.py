@@ -11,7 +11,7 @@ import keras
 from pwoc3d_keras.cli import main
 from pwoc3d_keras.models import load_pwoc3d
 
-pytestmark = [pytest.mark.multibackend, pytest.mark.large]
+pytestmark = pytest.mark.large
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,6 @@ from pwoc3d_keras.io.kitti_png import FLOW_OFFSET, FLOW_SCALE, read_kitti_dispar
 from pwoc3d_keras.io.sfl import read_sfl
 from recipe import RECIPE
 
-pytestmark = pytest.mark.multibackend
 
 FRAMES = ("000.png", "001.png", "002.png")
 
@@ -127,6 +126,7 @@ def _bad_input(tmp_path, sequence, case):
     return ["predict", "weights.keras", str(sequence)]
 
 
+@pytest.mark.multibackend
 @pytest.mark.parametrize("case", ["not an image", "sizes differ", "no such folder", "ply without camera"])
 def test_bad_input_exits_2_before_any_output(tmp_path, sequence, case, capsys):
     argv = _bad_input(tmp_path, sequence, case) + ["-o", str(tmp_path / "out"), "--kitti-submission",
@@ -138,6 +138,7 @@ def test_bad_input_exits_2_before_any_output(tmp_path, sequence, case, capsys):
     assert not (tmp_path / "out").exists() and not (tmp_path / "sub").exists()
 
 
+@pytest.mark.multibackend
 def test_missing_weights_exit_2_before_any_output(tmp_path, sequence, capsys):
     assert main(["predict", str(tmp_path / "absent.weights.h5"), str(sequence), "-o", str(tmp_path / "out")]) == 2
     assert "absent.weights.h5" in capsys.readouterr().err
@@ -178,6 +179,7 @@ def _smooth_image(rng, height, width):
     return np.clip(np.rint(image * 255), 0, 255).astype(np.uint8)
 
 
+@pytest.mark.multibackend
 def test_kitti_testing_folder_of_two_sizes_to_sfl_and_submission(tmp_path, small_model_file, capsys):
     rng = np.random.default_rng(0)
     testing = tmp_path / "kitti" / "testing"

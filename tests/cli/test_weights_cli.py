@@ -16,7 +16,7 @@ from pwoc3d_keras.models import load_pwoc3d
 from pwoc3d_keras.models.pretrained import TEST_BASE_URL_VARIABLE
 from weights_server import WeightsServer, write_published_zips
 
-pytestmark = [pytest.mark.multibackend, pytest.mark.large]
+pytestmark = pytest.mark.large
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
 

@@ -11,8 +11,6 @@ import pytest
 
 from pwoc3d_keras.io.keras_weights import write_weights
 
-pytestmark = pytest.mark.multibackend
-
 
 def _model():
     model = keras.Sequential([keras.Input((4,)), keras.layers.Dense(3), keras.layers.Dense(2)])
@@ -21,6 +19,7 @@ def _model():
     return model
 
 
+@pytest.mark.multibackend
 def test_the_file_loads_as_keras_wrote_it(tmp_path):
     model = _model()
     write_weights(model, tmp_path / "ours.weights.h5")

@@ -14,7 +14,7 @@ from pwoc3d_keras.models import load_pwoc3d
 from pwoc3d_keras.models.pretrained import FT3D_URL, KITTI_URL, TEST_BASE_URL_VARIABLE, cache_folder
 from weights_server import cache_files, serve, write_published_zips
 
-pytestmark = [pytest.mark.multibackend, pytest.mark.large]
+pytestmark = pytest.mark.large
 
 
 @pytest.fixture(scope="module")

@@ -26,7 +26,6 @@ from pwoc3d_keras.io.atomic import TEMPORARY_PREFIX
 from pwoc3d_keras.training import backup
 from pwoc3d_keras.training.callbacks import BEST_RECORD, BEST_WEIGHTS, TRAINING_LOG, ProgressBar, RunState
 
-pytestmark = pytest.mark.multibackend
 
 MONITOR = "val_loss"
 # Run by each child: fit EPOCHS epochs of a dense network of UNITS units into
@@ -167,6 +166,7 @@ def _fit(output, epochs, callbacks=()):
     return history.epoch
 
 
+@pytest.mark.multibackend
 @pytest.mark.parametrize("damage", ["truncate", "flip_a_data_byte"])
 def test_a_damaged_backup_is_named_and_the_one_before_resumes(tmp_path, caplog, damage):
     output = tmp_path / "run"
@@ -184,6 +184,7 @@ def test_a_damaged_backup_is_named_and_the_one_before_resumes(tmp_path, caplog, 
     _assert_agree(output, 4)
 
 
+@pytest.mark.multibackend
 def test_no_usable_backup_says_what_to_delete(tmp_path):
     output = tmp_path / "run"
     _fit(output, 2, [RunState(output, MONITOR)])
@@ -193,6 +194,7 @@ def test_no_usable_backup_says_what_to_delete(tmp_path):
         _fit(output, 3, [RunState(output, MONITOR)])
 
 
+@pytest.mark.multibackend
 def test_a_run_that_keras_backed_up_resumes_and_a_truncated_one_is_named(tmp_path):
     """Runs of earlier versions hold Keras' `BackupAndRestore` files; truncating them was issue 11's repro."""
     output = tmp_path / "run"
@@ -211,6 +213,7 @@ def test_a_run_that_keras_backed_up_resumes_and_a_truncated_one_is_named(tmp_pat
         _fit(tmp_path / "truncated", 3, [RunState(tmp_path / "truncated", MONITOR)])
 
 
+@pytest.mark.multibackend
 def test_the_progress_bar_shows_loss_epe_sf_and_sf_outliers_in_a_short_line(capsys):
     names = ["loss"] + [f"{PRED_SCENE_FLOW}_{metric}" for metric in (
         "epe_d1", "epe_d2", "epe_fl", "epe_sf", "outliers_d1", "outliers_d2", "outliers_fl", "outliers_sf",

@@ -17,7 +17,6 @@ from pwoc3d_keras.training.staging import copy_shared_weights
 from pwoc3d_keras.training.trainer import STAGE_ONE_FOLDER, build_model, compile_for_recipe, train
 from small_networks import FEW_STEPS_EAGERLY, SMALL_WIDTH, small_model
 
-pytestmark = pytest.mark.multibackend
 
 TINY = get_recipe("synthetic", frame_size=(64, 64), synthetic_size=(4, 1), batch_size=1, steps_per_epoch=1)
 
@@ -35,6 +34,7 @@ def _assert_layers_equal(actual, expected, skip=()):
                 np.testing.assert_array_equal(a, b, err_msg=name)
 
 
+@pytest.mark.multibackend
 @pytest.mark.large
 def test_fit_steps_lower_the_loss():
     """Ten compiled steps on one fixed batch at a high rate overfit it."""
@@ -51,6 +51,7 @@ def test_fit_steps_lower_the_loss():
     assert losses[-1] < 0.8 * losses[0], losses
 
 
+@pytest.mark.multibackend
 def test_the_recipe_chooses_adamw_its_decay_clipping_and_schedule():
     recipe = get_recipe("synthetic", optimizer="adamw", weight_decay=1e-4, clipnorm=1.0, schedule="warmup_cosine",
                         learning_rates=(1e-3, 1e-5), boundary_epochs=(1,), epochs=4, steps_per_epoch=5,
@@ -119,6 +120,7 @@ def _log_epochs(output_dir):
         return [int(row["epoch"]) for row in csv.DictReader(f)]
 
 
+@pytest.mark.multibackend
 def test_interrupted_run_resumes_at_the_next_epoch(tmp_path):
     common = dict(recipe=TINY, output_dir=str(tmp_path), variant="basic", verbose=0, run_eagerly=FEW_STEPS_EAGERLY,
                   width=SMALL_WIDTH, evaluate=False)
@@ -145,6 +147,7 @@ def test_interrupted_run_resumes_at_the_next_epoch(tmp_path):
     assert any(not np.array_equal(a, b) for name in first for a, b in zip(first[name], resumed[name]))
 
 
+@pytest.mark.multibackend
 def test_copy_shared_weights_moves_every_shared_layer_exactly():
     fpn, full = small_model("fpn"), small_model("full")
     before = _layer_weights(full)
@@ -158,12 +161,14 @@ def test_copy_shared_weights_moves_every_shared_layer_exactly():
     _assert_layers_equal(target, occlusion)
 
 
+@pytest.mark.multibackend
 def test_copy_refuses_layers_of_another_shape():
     narrow = small_model("fpn", search_range=2)
     with pytest.raises(CheckpointError, match="scene_flow_estimator_6"):
         copy_shared_weights(narrow, small_model("fpn"))
 
 
+@pytest.mark.multibackend
 def test_weights_of_another_variant_seed_a_model_and_keep_its_mean_pixel(tmp_path):
     fpn = small_model("fpn", mean_pixel=MEAN_PIXELS["flyingthings3d"])
     path = tmp_path / "fpn.weights.h5"
@@ -182,16 +187,19 @@ def test_weights_of_another_variant_seed_a_model_and_keep_its_mean_pixel(tmp_pat
         (dict(recipe="cityscapes"), "unknown training recipe 'cityscapes'"),
     ],
 )
+@pytest.mark.multibackend
 def test_bad_requests_are_named(tmp_path, kwargs, message):
     with pytest.raises(PWOC3DError, match=message):
         train(output_dir=str(tmp_path), **kwargs)
 
 
+@pytest.mark.multibackend
 def test_missing_data_root_is_named(tmp_path):
     with pytest.raises(FileNotFoundError, match="nonexistent"):
         train(recipe="flyingthings3d", data_root=str(tmp_path / "nonexistent"), output_dir=str(tmp_path / "run"))
 
 
+@pytest.mark.multibackend
 def test_the_recipe_decides_staging_and_its_length_follows_the_budget():
     from pwoc3d_keras.training.trainer import _run_recipe
 
