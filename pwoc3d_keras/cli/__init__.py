@@ -46,6 +46,14 @@ def non_negative(text):
     return value
 
 
+def scale_factor(text):
+    """An argparse type: a finite number in (0, 1]."""
+    value = _finite(text)
+    if not 0 < value <= 1:
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 1], got {text!r}")
+    return value
+
+
 def add_precision_argument(parser):
     """`--precision`, the dtype the convolutions compute in; `run` reads `PRECISIONS[args.precision]`."""
     from pwoc3d_keras.constants import PRECISIONS

@@ -4,7 +4,7 @@ import argparse
 import os
 import sys
 
-from pwoc3d_keras.cli import EXIT_FAILURE, EXIT_OK, add_precision_argument, whole_number
+from pwoc3d_keras.cli import EXIT_FAILURE, EXIT_OK, add_precision_argument, scale_factor, whole_number
 from pwoc3d_keras.constants import PRECISIONS
 from pwoc3d_keras.contract import PRED_OCCLUSION
 
@@ -26,6 +26,15 @@ outputs, per sample NAME:
   --ply                     OUTDIR/NAME.ply: points at t in metres, coloured by left t,
                             with their 3D motion vx, vy, vz
   --kitti-submission DIR    DIR/disp_0, DIR/disp_1, DIR/flow 16-bit PNGs, ready to zip
+
+memory:
+  Before anything is written, the peak memory of each input size is estimated and
+  compared with the memory available (the system's, or a container's limit); a size
+  that does not fit is refused, naming the need, what is available and a --scale or
+  --max-pixels that fits. Those run the network on smaller images and bring the scene
+  flow back to the input size (u, d0, d1 times the width ratio, v times the height
+  ratio); they cost accuracy (docs/inference.md), and the occlusion maps stay at the
+  size the network ran at.
 
 All inputs are decoded and checked, and existing outputs refused (without --overwrite),
 before the first file is written; each file is written whole or not at all. If a sample
@@ -56,6 +65,10 @@ def add_parser(subparsers):
     parser.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="folder for the results")
     parser.add_argument("--batch-size", type=whole_number, default=1, metavar="N",
                         help="samples of equal size run through the model together (default: 1)")
+    parser.add_argument("--scale", type=scale_factor, default=1.0, metavar="S",
+                        help="run the network on the images resized by S in (0, 1] (default: 1, full size)")
+    parser.add_argument("--max-pixels", type=whole_number, metavar="N",
+                        help="run any frame of more than N pixels at N pixels, keeping its aspect ratio")
     parser.add_argument("--kitti-submission", metavar="DIR", help="also write a KITTI 2015 submission tree to DIR")
     parser.add_argument("--visualize", action="store_true", help="also write pictures of each result")
     ply = parser.add_argument_group("point clouds", "--ply needs the camera: --kitti-calib, or all three of "
@@ -71,7 +84,7 @@ def add_parser(subparsers):
 
 
 def run(args):
-    from pwoc3d_keras.inference import OutputOptions, check_samples, discover_samples
+    from pwoc3d_keras.inference import OutputOptions, Predictor, check_samples, discover_samples, size_batches
     from pwoc3d_keras.io.atomic import check_output_folder
     from pwoc3d_keras.io.folder_lock import folder_lock
     from pwoc3d_keras.models import load_pwoc3d
@@ -83,24 +96,28 @@ def run(args):
     samples = discover_samples(args.inputs)
     sizes = check_samples(samples)
     model = load_pwoc3d(args.weights, dtype_policy=PRECISIONS[args.precision])
+    predictor = Predictor(model, args.batch_size, scale=args.scale, max_pixels=args.max_pixels)
+    # Every size is checked before the output folder is touched, so a size that cannot fit
+    # stops the command before it writes anything.
+    for batch in size_batches(sizes, args.batch_size):
+        predictor.ensure_memory(*sizes[batch[0]], len(batch))
     # Held from the check for existing results to the last write, so that two
     # runs into one folder cannot both pass the check.
     with folder_lock(args.output, "pwoc3d predict -o"):
-        return _predict(args, options, samples, sizes, model)
+        return _predict(args, options, samples, sizes, predictor)
 
 
-def _predict(args, options, samples, sizes, model):
+def _predict(args, options, samples, sizes, predictor):
     import keras
 
-    from pwoc3d_keras.inference import ImageSamples, Predictor, existing_files, size_batches, write_outputs
+    from pwoc3d_keras.inference import ImageSamples, existing_files, size_batches, write_outputs
 
-    existing = existing_files(options, [sample.name for sample in samples], _has_occlusion(model))
+    existing = existing_files(options, [sample.name for sample in samples], _has_occlusion(predictor.model))
     if existing and not args.overwrite:
         shown = ", ".join(existing[:3]) + (f" and {len(existing) - 3} more" if len(existing) > 3 else "")
         raise FileExistsError(f"{shown} exist; pass --overwrite to replace them")
 
     images = ImageSamples(samples)
-    predictor = Predictor(model, args.batch_size)
     progress = keras.utils.Progbar(len(samples), unit_name="sample")
     done = 0
     for batch in size_batches(sizes, args.batch_size):

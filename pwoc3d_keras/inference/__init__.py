@@ -25,10 +25,11 @@ from pwoc3d_keras.inference.outputs import (
     remove_outputs,
     write_outputs,
 )
-from pwoc3d_keras.inference.predictor import Predictor, predict_scene_flow, size_batches
+from pwoc3d_keras.inference.predictor import MemoryNeedError, Predictor, predict_scene_flow, size_batches
 
 __all__ = [
     "ImageSamples",
+    "MemoryNeedError",
     "OutputOptions",
     "Predictor",
     "SampleFiles",

@@ -1,11 +1,19 @@
 """Scene flow for samples of any size, predicted in batches of samples of equal size."""
 
+import contextlib
+import math
+
+import cv2
 import keras
 import numpy as np
 
 from pwoc3d_keras.contract import IMAGE_KEYS, PRED_OCCLUSION, PRED_SCENE_FLOW
 from pwoc3d_keras.errors import PWOC3DError
+from pwoc3d_keras.inference import memory
 from pwoc3d_keras.models import load_pwoc3d
+
+# The network's smallest input side (its coarsest level is 1/64 of the input).
+MIN_SIDE = 64
 
 
 def size_batches(sizes, batch_size):
@@ -33,22 +41,84 @@ class Predictor:
         model: a Keras model taking the dict of IMAGE_KEYS images and returning
             either the output dict of `PWOC3D` or the scene flow tensor alone.
         batch_size: how many samples of equal size go through the model at once.
+        scale: run the network on the images resized by this factor in (0, 1]
+            and bring the scene flow back to the input size (bilinear, with u,
+            d0, d1 times the width ratio and v times the height ratio): less
+            memory and time, less accuracy (docs/inference.md).
+        max_pixels: resize any frame larger than this many pixels down to it
+            (keeping its aspect ratio), as `scale` does; with both, the smaller
+            size wins.
+        check_memory: before each batch, compare the estimated peak memory
+            (`inference.memory`) with the memory available and raise
+            `MemoryNeedError` instead of running out of it.
 
     A sample is a dict keyed by IMAGE_KEYS of float RGB `(height, width, 3)`
     in [0, 1]; a result a dict with "scene_flow" float32 `(height, width, 4)`
     u, v, d0, d1 in pixels and, when the model estimates occlusion,
-    "occlusion" float32 `(height / 4, width / 4, 3)` (sizes rounded to
-    multiples of 64 first), the soft visibility of right t, left t+1, right t+1.
+    "occlusion" float32 `(h / 4, w / 4, 3)`, the soft visibility of right t,
+    left t+1, right t+1 at the network's size (h, w: the size it ran at,
+    rounded to multiples of 64).
     """
 
-    def __init__(self, model, batch_size=1):
+    def __init__(self, model, batch_size=1, scale=1.0, max_pixels=None, check_memory=True):
         self.model = model
         self.batch_size = _positive_batch_size(batch_size)
+        if not (isinstance(scale, (int, float)) and 0 < scale <= 1):
+            raise PWOC3DError(f"scale must be in (0, 1], got {scale!r}")
+        if max_pixels is not None and not (isinstance(max_pixels, (int, np.integer))
+                                           and max_pixels >= MIN_SIDE * MIN_SIDE):
+            raise PWOC3DError(f"max_pixels must be an integer of at least {MIN_SIDE * MIN_SIDE} "
+                              f"({MIN_SIDE}x{MIN_SIDE}), got {max_pixels!r}")
+        self.scale = float(scale)
+        self.max_pixels = max_pixels
+        self.check_memory = check_memory
 
     @classmethod
-    def from_file(cls, path, batch_size=1):
-        """A predictor for the weights at `path`, in any format `load_pwoc3d` reads."""
-        return cls(load_pwoc3d(path), batch_size)
+    def from_file(cls, path, batch_size=1, **options):
+        """A predictor for the weights at `path`, in any format `load_pwoc3d` reads; options as the class's."""
+        return cls(load_pwoc3d(path), batch_size, **options)
+
+    def network_input_size(self, height, width):
+        """The size a `height` x `width` frame is resized to before the network (`scale`, `max_pixels`)."""
+        factor = self.scale
+        if self.max_pixels is not None:
+            factor = min(factor, math.sqrt(self.max_pixels / (height * width)))
+        if factor >= 1:
+            return height, width
+        size = max(1, round(height * factor)), max(1, round(width * factor))
+        if min(size) < MIN_SIDE:
+            raise PWOC3DError(f"a {height}x{width} frame scaled to {size[0]}x{size[1]} is under the network's "
+                              f"{MIN_SIDE}x{MIN_SIDE} minimum; use a larger scale or max_pixels")
+        return size
+
+    def ensure_memory(self, height, width, batch_size):
+        """Raise `MemoryNeedError` if `batch_size` frames of `height` x `width` would not fit in memory.
+
+        Compares the estimated peak (`inference.memory`) less what the process
+        holds already with the memory available; does nothing where either
+        cannot be read or `check_memory` is off. A size that `scale` or
+        `max_pixels` would shrink under 64x64 raises `PWOC3DError` either way.
+        """
+        run_size = self.network_input_size(height, width)
+        if not self.check_memory:
+            return
+        available, resident = memory.available_bytes(), memory.resident_bytes()
+        if available is None or resident is None:
+            return
+        need = memory.needed_bytes(self.model, *run_size, batch_size, resident)
+        if need > available:
+            raise MemoryNeedError(height, width, batch_size, need, available,
+                                  self._fitting_scale(height, width, batch_size, available, resident))
+
+    def _fitting_scale(self, height, width, batch_size, available, resident):
+        """The largest scale, in steps of 0.01, whose need fits in `available` bytes; None if none does."""
+        for hundredths in range(int(self.scale * 100), 0, -1):
+            size = round(height * hundredths / 100), round(width * hundredths / 100)
+            if min(size) < MIN_SIDE:
+                return None
+            if memory.needed_bytes(self.model, *size, batch_size, resident) <= available:
+                return hundredths / 100
+        return None
 
     def predict(self, samples):
         """Results for a sequence of samples, in their order (see the class docstring)."""
@@ -65,10 +135,14 @@ class Predictor:
         sizes = {sample[IMAGE_KEYS[0]].shape for sample in checked}
         if len(sizes) != 1:
             raise PWOC3DError(f"a batch needs samples of one size, got {sorted(sizes)}")
-        inputs = {key: np.stack([sample[key] for sample in checked]) for key in IMAGE_KEYS}
+        height, width = checked[0][IMAGE_KEYS[0]].shape[:2]
+        self.ensure_memory(height, width, len(checked))
+        run_size = self.network_input_size(height, width)
+        inputs = {key: np.stack([_resized(sample[key], run_size) for sample in checked]) for key in IMAGE_KEYS}
         # A direct call instead of `model.predict_on_batch`: sizes vary between
         # inputs, and a compiled predict function is retraced for every new size.
-        outputs = self.model(inputs, training=False)
+        with _without_gradients():
+            outputs = self.model(inputs, training=False)
         if not isinstance(outputs, dict):
             outputs = {PRED_SCENE_FLOW: outputs}
         arrays = {
@@ -76,12 +150,73 @@ class Predictor:
             for key in (PRED_SCENE_FLOW, PRED_OCCLUSION)
             if key in outputs
         }
-        return [{key: array[i] for key, array in arrays.items()} for i in range(len(checked))]
+        results = [{key: array[i] for key, array in arrays.items()} for i in range(len(checked))]
+        if run_size != (height, width):
+            for result in results:
+                result[PRED_SCENE_FLOW] = _scene_flow_at(result[PRED_SCENE_FLOW], (height, width))
+        return results
+
+
+class MemoryNeedError(PWOC3DError):
+    """A prediction would need more memory than the machine has available.
+
+    `need` and `available` are bytes; `scale` the largest scale at which the
+    frame fits (None if none does).
+    """
+
+    def __init__(self, height, width, batch_size, need, available, scale):
+        self.need, self.available, self.scale = need, available, scale
+        frames = f"{batch_size} frames" if batch_size > 1 else "a frame"
+        message = (f"{frames} of {height}x{width} would need about {need / memory.GIB:.1f} GiB more memory; "
+                   f"{available / memory.GIB:.1f} GiB is available")
+        if scale is not None:
+            pixels = round(height * scale) * round(width * scale)
+            message += (f"; run it at a smaller size: scale {scale} or max_pixels {pixels} "
+                        f"(pwoc3d predict --scale {scale} / --max-pixels {pixels})")
+        else:
+            message += "; no scale down to the network's 64x64 minimum fits"
+        if batch_size > 1:
+            message += ", or with a smaller batch"
+        super().__init__(message)
 
 
 def predict_scene_flow(model, samples, batch_size=1):
     """`Predictor(model, batch_size).predict(samples)`: one result dict per sample, in order."""
     return Predictor(model, batch_size).predict(samples)
+
+
+def _without_gradients():
+    """A context in which the model's call records nothing for backpropagation.
+
+    PyTorch records the autograd graph of every call on trainable weights, and
+    with it every intermediate activation, until the outputs are freed: 4.5 times
+    the peak memory of TensorFlow (benchmarks/memory.py). Keras' own `predict`
+    turns it off the same way; the other backends record nothing outside a
+    gradient computation.
+    """
+    if keras.backend.backend() == "torch":
+        import torch
+
+        return torch.no_grad()
+    return contextlib.nullcontext()
+
+
+def _resized(image, size):
+    """`image` (h, w, 3) at `size` (height, width); area averaging, the anti-aliased way down."""
+    if image.shape[:2] == tuple(size):
+        return image
+    return cv2.resize(image, (size[1], size[0]), interpolation=cv2.INTER_AREA)
+
+
+def _scene_flow_at(scene_flow, size):
+    """Scene flow (h, w, 4) in pixels of its own grid, brought to `size`: bilinear, in that grid's pixels.
+
+    u, d0 and d1 are horizontal distances (times width ratio), v vertical (times the height ratio).
+    """
+    height, width = size
+    resized = cv2.resize(scene_flow, (width, height), interpolation=cv2.INTER_LINEAR)
+    sx, sy = width / scene_flow.shape[1], height / scene_flow.shape[0]
+    return resized * np.array([sx, sy, sx, sx], dtype=np.float32)
 
 
 def _positive_batch_size(batch_size):

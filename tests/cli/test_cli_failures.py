@@ -187,3 +187,14 @@ def test_a_folder_another_process_writes_into_exits_2_and_is_left_alone(tmp_path
     assert [line.split(": error: ")[0] for line in err] == ["pwoc3d train", "pwoc3d predict", "pwoc3d export"]
     assert all(f"{busy} is in use: process {os.getpid()} is writing there" in line for line in err)
     assert os.listdir(busy) == []
+
+
+@pytest.mark.multibackend
+def test_a_frame_too_large_for_the_memory_exits_2_with_a_scale_that_fits(tmp_path, capsys, weights, images,
+                                                                         monkeypatch):
+    from pwoc3d_keras.inference import memory
+
+    monkeypatch.setattr(memory, "available_bytes", lambda: 0)
+    assert main(["predict", str(weights), *images, "-o", str(tmp_path / "out")]) == 2
+    assert "a frame of 64x64 would need about" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

@@ -61,3 +61,64 @@ def test_bad_samples_name_the_key_and_shape(model):
         Predictor(model).predict([{**good, "right_t0": np.zeros((64, 80, 3), np.float32)}])
     with pytest.raises(PWOC3DError, match="one size"):
         Predictor(model, 2).predict_batch(_samples([(64, 64), (64, 128)]))
+
+
+def _constant_flow_model():
+    """A stand-in network whose scene flow is (1, 2, 3, 4) px everywhere, at the size it is given."""
+    import keras
+
+    inputs = {key: keras.Input((None, None, 3), name=key) for key in IMAGE_KEYS}
+    ones = keras.ops.ones_like(inputs["left_t0"][..., :1])
+    return keras.Model(inputs, {"scene_flow": keras.ops.concatenate([ones, 2 * ones, 3 * ones, 4 * ones], axis=-1)})
+
+
+@pytest.mark.parametrize(
+    "size, options, run_size",
+    [
+        ((100, 300), {"scale": 0.7}, (70, 210)),
+        ((256, 512), {"max_pixels": 128 * 256}, (128, 256)),
+        ((256, 512), {"max_pixels": 256 * 512}, (256, 512)),
+        ((256, 512), {"scale": 0.25, "max_pixels": 128 * 256}, (64, 128)),
+    ],
+)
+def test_a_smaller_run_size_gives_scene_flow_in_pixels_of_the_input(size, options, run_size):
+    predictor = Predictor(_constant_flow_model(), **options)
+    assert predictor.network_input_size(*size) == run_size
+    (result,) = predictor.predict(_samples([size]))
+    assert result["scene_flow"].shape == size + (4,)
+    # Motion measured in the smaller grid, in pixels of the input's: u, d0, d1 by the width ratio, v by the height's.
+    sx, sy = size[1] / run_size[1], size[0] / run_size[0]
+    np.testing.assert_allclose(result["scene_flow"], np.broadcast_to([sx, 2 * sy, 3 * sx, 4 * sx], size + (4,)),
+                               rtol=1e-6)
+
+
+def test_bad_scales_and_sizes_too_small_to_run_are_refused():
+    model = _constant_flow_model()
+    for options in ({"scale": 0}, {"scale": 1.5}, {"scale": float("nan")}, {"max_pixels": 100}):
+        with pytest.raises(PWOC3DError, match=next(iter(options))):
+            Predictor(model, **options)
+    with pytest.raises(PWOC3DError, match="100x200 frame scaled to 50x100 is under the network's 64x64"):
+        Predictor(model, scale=0.5).predict(_samples([(100, 200)]))
+
+
+def test_a_frame_that_would_not_fit_is_refused_with_a_scale_that_fits(model, monkeypatch):
+    from pwoc3d_keras.inference import MemoryNeedError, memory
+
+    available = memory.needed_bytes(model, 1024, 2048, 1, memory.resident_bytes()) - 1
+    monkeypatch.setattr(memory, "available_bytes", lambda: available)
+    Predictor(model).ensure_memory(1024, 1024, 1)
+    with pytest.raises(MemoryNeedError, match=r"a frame of 2048x4096 would need about [\d.]+ GiB more memory; "
+                                              r"[\d.]+ GiB is available; run it at a smaller size: scale 0.\d+") as error:
+        Predictor(model).ensure_memory(2048, 4096, 1)
+    scale = error.value.scale
+    assert error.value.need > error.value.available == available
+    Predictor(model, scale=scale).ensure_memory(2048, 4096, 1)
+    with pytest.raises(MemoryNeedError):
+        Predictor(model, scale=scale + 0.01).ensure_memory(2048, 4096, 1)
+    with pytest.raises(MemoryNeedError, match="2 frames of 1024x2048 .*, or with a smaller batch"):
+        Predictor(model, batch_size=2).ensure_memory(1024, 2048, 2)
+    # Checked before the network runs: nothing fits in no memory at all.
+    monkeypatch.setattr(memory, "available_bytes", lambda: 0)
+    with pytest.raises(MemoryNeedError, match="no scale down to the network's 64x64 minimum fits"):
+        Predictor(model).predict(_samples([(64, 64)]))
+    assert Predictor(model, check_memory=False).predict(_samples([(64, 64)]))[0]["scene_flow"].shape == (64, 64, 4)

@@ -1,0 +1,108 @@
+"""How much memory one prediction needs, and how much the machine has free.
+
+A prediction's peak resident memory grows with the pixels the network runs
+at (the input rounded to multiples of 64) times the batch:
+
+    peak ~ RUNTIME_BYTES[backend] + weights + batch * h64 * w64 * BYTES_PER_PIXEL[backend][compute dtype]
+
+The constants come from peaks of the full variant measured with
+`benchmarks/memory.py` (the table in docs/inference.md); the other variants
+and narrower networks need less, so the estimate bounds them too.
+"""
+
+import math
+import os
+
+import keras
+
+from pwoc3d_keras.layers.preprocessing import network_size
+
+GIB = 2**30
+# Measured peaks (benchmarks/memory.py, 2-core Xeon, full variant, three sizes from 0.47 to 2.65
+# megapixels) fit peak = runtime + pixels * per_pixel closely; the constants are the fits plus
+# about 10 %. float16 is not measured and takes float32's figures, which bound it.
+# Memory of the backend's runtime, the package and one frame's decoding, before any activation.
+RUNTIME_BYTES = {"tensorflow": int(0.85 * GIB), "jax": int(1.75 * GIB), "torch": int(0.75 * GIB)}
+# Peak activation memory per network pixel of one frame, by backend and compute dtype.
+BYTES_PER_PIXEL = {
+    "tensorflow": {"float32": 1024, "bfloat16": 768, "float16": 1024},
+    "jax": {"float32": 768, "bfloat16": 800, "float16": 768},
+    "torch": {"float32": 896, "bfloat16": 704, "float16": 896},
+}
+
+
+def network_pixels(height, width):
+    """Pixels of the size the network runs at (`layers.preprocessing.network_size`)."""
+    network_height, network_width = network_size(height, width)
+    return network_height * network_width
+
+
+def fixed_bytes(model):
+    """The part of the peak that does not grow with the frame: the runtime and the weights."""
+    weights = sum(math.prod(weight.shape) * 4 for weight in model.weights)
+    return int(RUNTIME_BYTES[keras.backend.backend()] + weights)
+
+
+def bytes_per_pixel(model):
+    """Peak activation bytes per network pixel of one frame, for `model`'s backend and compute dtype."""
+    dtype = keras.dtype_policies.get(model.dtype_policy).compute_dtype
+    return BYTES_PER_PIXEL[keras.backend.backend()][dtype]
+
+
+def activation_bytes(model, height, width, batch_size=1):
+    """The part of the peak that grows with the frame: `batch_size` frames of `height` x `width`."""
+    return batch_size * network_pixels(height, width) * bytes_per_pixel(model)
+
+
+def estimate_peak_bytes(model, height, width, batch_size=1):
+    """The peak resident bytes of a process that predicts `batch_size` frames of `height` x `width` with `model`."""
+    return fixed_bytes(model) + activation_bytes(model, height, width, batch_size)
+
+
+def needed_bytes(model, height, width, batch_size, resident):
+    """Memory a process holding `resident` bytes must still take for the prediction.
+
+    The estimated peak less what it holds, but at least the activations: a
+    process that holds more than the runtime (a notebook's data) still needs them.
+    """
+    return max(estimate_peak_bytes(model, height, width, batch_size) - resident,
+               activation_bytes(model, height, width, batch_size))
+
+
+def resident_bytes():
+    """This process's resident memory now, or None where /proc is missing."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def available_bytes(proc="/proc", cgroup="/sys/fs/cgroup"):
+    """Memory this process can still take: the system's MemAvailable, lowered by a cgroup limit.
+
+    None where neither can be read (not Linux): the caller then does not check.
+    `proc` and `cgroup` are where Linux mounts them.
+    """
+    candidates = []
+    try:
+        with open(os.path.join(proc, "meminfo")) as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    candidates.append(int(line.split()[1]) * 1024)
+    except (OSError, ValueError, IndexError):
+        pass
+    for limit_file, usage_file in (("memory.max", "memory.current"),
+                                   ("memory/memory.limit_in_bytes", "memory/memory.usage_in_bytes")):
+        try:
+            with open(os.path.join(cgroup, limit_file)) as f:
+                limit = f.read().strip()
+            with open(os.path.join(cgroup, usage_file)) as f:
+                usage = int(f.read().strip())
+        except (OSError, ValueError):
+            continue
+        # cgroup v2 says "max" and v1 a number near 2**63 where there is no limit.
+        if limit != "max" and int(limit) < 2**60:
+            candidates.append(max(0, int(limit) - usage))
+        break
+    return min(candidates) if candidates else None
