@@ -1,9 +1,11 @@
 """How much memory one prediction needs, and how much the machine has free.
 
-A prediction's peak resident memory grows with the pixels the network runs
-at (the input rounded to multiples of 64) times the batch:
+A prediction's peak resident memory grows with the pixels of the frames and
+with those the network runs at (their size, or a smaller one, rounded to
+multiples of 64), times the batch:
 
-    peak ~ RUNTIME_BYTES[backend] + weights + batch * h64 * w64 * BYTES_PER_PIXEL[backend][compute dtype]
+    peak ~ RUNTIME_BYTES[backend] + weights
+           + batch * (H * W * INPUT_BYTES_PER_PIXEL + h64 * w64 * BYTES_PER_PIXEL[backend][compute dtype])
 
 The constants come from peaks of the full variant measured with
 `benchmarks/memory.py` (the table in docs/inference.md); the other variants
@@ -19,15 +21,19 @@ from pwoc3d_keras.layers.preprocessing import network_size
 
 GIB = 2**30
 # Measured peaks (benchmarks/memory.py, 2-core Xeon, full variant, three sizes from 0.47 to 2.65
-# megapixels) fit peak = runtime + pixels * per_pixel closely; the constants are the fits plus
-# about 10 %. float16 is not measured and takes float32's figures, which bound it.
-# Memory of the backend's runtime, the package and one frame's decoding, before any activation.
+# megapixels, and 6.3 on TensorFlow) fit peak = runtime + pixels * per_pixel closely; the constants
+# are the fits plus about 10 %. float16 is not measured and takes float32's figures, which bound it.
+# Memory of the backend's runtime and the package, before any frame.
 RUNTIME_BYTES = {"tensorflow": int(0.85 * GIB), "jax": int(1.75 * GIB), "torch": int(0.75 * GIB)}
-# Peak activation memory per network pixel of one frame, by backend and compute dtype.
+# What a frame costs at its own size, whatever size the network runs at: the four images decoded
+# and as float32 (4 x 3 x (1 + 4) bytes), the scene flow brought back and written (2 x 16), margin.
+INPUT_BYTES_PER_PIXEL = 128
+# Peak activation memory per network pixel of one frame, by backend and compute dtype (the fitted
+# per-pixel peak less INPUT_BYTES_PER_PIXEL, which the fit's frames included).
 BYTES_PER_PIXEL = {
-    "tensorflow": {"float32": 1024, "bfloat16": 768, "float16": 1024},
-    "jax": {"float32": 768, "bfloat16": 800, "float16": 768},
-    "torch": {"float32": 896, "bfloat16": 704, "float16": 896},
+    "tensorflow": {"float32": 896, "bfloat16": 640, "float16": 896},
+    "jax": {"float32": 640, "bfloat16": 672, "float16": 640},
+    "torch": {"float32": 768, "bfloat16": 576, "float16": 768},
 }
 
 
@@ -49,24 +55,29 @@ def bytes_per_pixel(model):
     return BYTES_PER_PIXEL[keras.backend.backend()][dtype]
 
 
-def activation_bytes(model, height, width, batch_size=1):
-    """The part of the peak that grows with the frame: `batch_size` frames of `height` x `width`."""
-    return batch_size * network_pixels(height, width) * bytes_per_pixel(model)
+def frame_bytes(model, height, width, batch_size=1, run_size=None):
+    """The part of the peak that grows with the frames: `batch_size` of `height` x `width`.
+
+    `run_size` is the (height, width) the network runs them at (`Predictor`'s
+    scale), by default their own; the frames themselves are held at their size.
+    """
+    network = network_pixels(*(run_size or (height, width)))
+    return batch_size * (height * width * INPUT_BYTES_PER_PIXEL + network * bytes_per_pixel(model))
 
 
-def estimate_peak_bytes(model, height, width, batch_size=1):
+def estimate_peak_bytes(model, height, width, batch_size=1, run_size=None):
     """The peak resident bytes of a process that predicts `batch_size` frames of `height` x `width` with `model`."""
-    return fixed_bytes(model) + activation_bytes(model, height, width, batch_size)
+    return fixed_bytes(model) + frame_bytes(model, height, width, batch_size, run_size)
 
 
-def needed_bytes(model, height, width, batch_size, resident):
+def needed_bytes(model, height, width, batch_size, resident, run_size=None):
     """Memory a process holding `resident` bytes must still take for the prediction.
 
-    The estimated peak less what it holds, but at least the activations: a
-    process that holds more than the runtime (a notebook's data) still needs them.
+    The estimated peak less what it holds, but at least the frames' part: a
+    process that holds more than the runtime (a notebook's data) still needs it.
     """
-    return max(estimate_peak_bytes(model, height, width, batch_size) - resident,
-               activation_bytes(model, height, width, batch_size))
+    return max(estimate_peak_bytes(model, height, width, batch_size, run_size) - resident,
+               frame_bytes(model, height, width, batch_size, run_size))
 
 
 def resident_bytes():

@@ -105,7 +105,7 @@ class Predictor:
         available, resident = memory.available_bytes(), memory.resident_bytes()
         if available is None or resident is None:
             return
-        need = memory.needed_bytes(self.model, *run_size, batch_size, resident)
+        need = memory.needed_bytes(self.model, height, width, batch_size, resident, run_size)
         if need > available:
             raise MemoryNeedError(height, width, batch_size, need, available,
                                   self._fitting_scale(height, width, batch_size, available, resident))
@@ -116,7 +116,7 @@ class Predictor:
             size = round(height * hundredths / 100), round(width * hundredths / 100)
             if min(size) < MIN_SIDE:
                 return None
-            if memory.needed_bytes(self.model, *size, batch_size, resident) <= available:
+            if memory.needed_bytes(self.model, height, width, batch_size, resident, size) <= available:
                 return hundredths / 100
         return None
 

@@ -13,18 +13,22 @@ def test_network_pixels_are_those_of_the_size_rounded_to_multiples_of_64(size, p
     assert memory.network_pixels(*size) == pixels
 
 
-def test_the_estimate_is_the_fixed_part_plus_pixels_times_batch_and_the_need_at_least_the_activations():
+def test_the_estimate_is_the_runtime_plus_frame_and_network_pixels_and_the_need_at_least_the_frames_part():
     from small_networks import small_model
 
     model = small_model("full")
-    fixed, per_pixel = memory.fixed_bytes(model), memory.bytes_per_pixel(model)
+    fixed, per_pixel, per_input = memory.fixed_bytes(model), memory.bytes_per_pixel(model), memory.INPUT_BYTES_PER_PIXEL
     assert fixed > 4 * model.count_params()
-    assert memory.estimate_peak_bytes(model, 384, 1216) == fixed + 384 * 1216 * per_pixel
-    assert memory.estimate_peak_bytes(model, 375, 1242, batch_size=3) == fixed + 3 * 384 * 1216 * per_pixel
-    # A process holding the runtime needs the rest of the peak; one holding more, the activations at least.
-    assert memory.needed_bytes(model, 384, 1216, 1, resident=fixed) == 384 * 1216 * per_pixel
-    assert memory.needed_bytes(model, 384, 1216, 1, resident=fixed // 2) == fixed - fixed // 2 + 384 * 1216 * per_pixel
-    assert memory.needed_bytes(model, 384, 1216, 1, resident=10 * fixed) == 384 * 1216 * per_pixel
+    frame = 375 * 1242 * per_input + 384 * 1216 * per_pixel
+    assert memory.estimate_peak_bytes(model, 375, 1242) == fixed + frame
+    assert memory.estimate_peak_bytes(model, 375, 1242, batch_size=3) == fixed + 3 * frame
+    # Run at half the size: the network's part shrinks, the frame's own does not.
+    assert memory.estimate_peak_bytes(model, 375, 1242, run_size=(188, 621)) == (
+        fixed + 375 * 1242 * per_input + 192 * 640 * per_pixel)
+    # A process holding the runtime needs the rest of the peak; one holding more, the frame's part at least.
+    assert memory.needed_bytes(model, 375, 1242, 1, resident=fixed) == frame
+    assert memory.needed_bytes(model, 375, 1242, 1, resident=fixed // 2) == fixed - fixed // 2 + frame
+    assert memory.needed_bytes(model, 375, 1242, 1, resident=10 * fixed) == frame
 
 
 def _write(path, text):

@@ -38,6 +38,7 @@ def _assert_layers_equal(actual, expected, skip=()):
 @pytest.mark.large
 def test_fit_steps_lower_the_loss():
     """Ten compiled steps on one fixed batch at a high rate overfit it."""
+    keras.utils.set_random_seed(0)
     recipe = get_recipe("synthetic", learning_rates=(1e-3,), boundary_epochs=(), schedule="piecewise")
     model = small_model("full")
     source = dataset_split("synthetic", "train", synthetic_shape=(1, 64, 64))
