@@ -7,13 +7,11 @@ import cv2
 import keras
 import numpy as np
 
+from pwoc3d_keras.constants import SIZE_MULTIPLE
 from pwoc3d_keras.contract import IMAGE_KEYS, PRED_OCCLUSION, PRED_SCENE_FLOW
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.inference import memory
 from pwoc3d_keras.models import load_pwoc3d
-
-# The network's smallest input side (its coarsest level is 1/64 of the input).
-MIN_SIDE = 64
 
 
 def size_batches(sizes, batch_size):
@@ -66,9 +64,9 @@ class Predictor:
         if not (isinstance(scale, (int, float)) and 0 < scale <= 1):
             raise PWOC3DError(f"scale must be in (0, 1], got {scale!r}")
         if max_pixels is not None and not (isinstance(max_pixels, (int, np.integer))
-                                           and max_pixels >= MIN_SIDE * MIN_SIDE):
-            raise PWOC3DError(f"max_pixels must be an integer of at least {MIN_SIDE * MIN_SIDE} "
-                              f"({MIN_SIDE}x{MIN_SIDE}), got {max_pixels!r}")
+                                           and max_pixels >= SIZE_MULTIPLE * SIZE_MULTIPLE):
+            raise PWOC3DError(f"max_pixels must be an integer of at least {SIZE_MULTIPLE * SIZE_MULTIPLE} "
+                              f"({SIZE_MULTIPLE}x{SIZE_MULTIPLE}), got {max_pixels!r}")
         self.scale = float(scale)
         self.max_pixels = max_pixels
         self.check_memory = check_memory
@@ -85,10 +83,10 @@ class Predictor:
             factor = min(factor, math.sqrt(self.max_pixels / (height * width)))
         if factor >= 1:
             return height, width
-        size = max(1, round(height * factor)), max(1, round(width * factor))
-        if min(size) < MIN_SIDE:
+        size = _scaled(height, width, factor)
+        if min(size) < SIZE_MULTIPLE:
             raise PWOC3DError(f"a {height}x{width} frame scaled to {size[0]}x{size[1]} is under the network's "
-                              f"{MIN_SIDE}x{MIN_SIDE} minimum; use a larger scale or max_pixels")
+                              f"{SIZE_MULTIPLE}x{SIZE_MULTIPLE} minimum; use a larger scale or max_pixels")
         return size
 
     def ensure_memory(self, height, width, batch_size):
@@ -113,8 +111,8 @@ class Predictor:
     def _fitting_scale(self, height, width, batch_size, available, resident):
         """The largest scale, in steps of 0.01, whose need fits in `available` bytes; None if none does."""
         for hundredths in range(int(self.scale * 100), 0, -1):
-            size = round(height * hundredths / 100), round(width * hundredths / 100)
-            if min(size) < MIN_SIDE:
+            size = _scaled(height, width, hundredths / 100)
+            if min(size) < SIZE_MULTIPLE:
                 return None
             if memory.needed_bytes(self.model, height, width, batch_size, resident, size) <= available:
                 return hundredths / 100
@@ -183,6 +181,11 @@ class MemoryNeedError(PWOC3DError):
 def predict_scene_flow(model, samples, batch_size=1):
     """`Predictor(model, batch_size).predict(samples)`: one result dict per sample, in order."""
     return Predictor(model, batch_size).predict(samples)
+
+
+def _scaled(height, width, factor):
+    """(height, width) times `factor`, rounded to whole pixels (at least 1)."""
+    return max(1, round(height * factor)), max(1, round(width * factor))
 
 
 def _without_gradients():
