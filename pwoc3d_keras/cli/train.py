@@ -50,11 +50,12 @@ def add_parser(subparsers):
                              "recipe stretches its schedule to the budget unless --epochs is given")
     parser.add_argument("--seed", type=int, default=0, help="seed of data order, augmentation, scenes (default 0)")
     parser.add_argument("--distribute", default="none", choices=DISTRIBUTIONS,
-                        help="train on several devices: 'mirrored' (TensorFlow, the GPUs of this host), "
-                             "'data-parallel' (JAX, every device of every process; several hosts with the "
-                             "KERAS_DISTRIBUTION_* variables); 'multi-worker' (TensorFlow's several hosts) is "
-                             "refused, the installed Keras cannot fit under it. --batch-size is then the global "
-                             "batch and only process 0 writes (default %(default)s; docs/distributed.md)")
+                        help="train on several devices: 'mirrored' (TensorFlow, the GPUs of this host); "
+                             "'multi-worker' (TensorFlow, several hosts, one process each with TF_CONFIG); "
+                             "'data-parallel' (JAX: every device of every process; PyTorch: one device per "
+                             "process, started by torchrun; several hosts with the KERAS_DISTRIBUTION_* "
+                             "variables). --batch-size is then the global batch and only process 0 writes "
+                             "(default %(default)s; docs/distributed.md)")
     add_precision_argument(parser)
     parser.set_defaults(run=run)
 

@@ -1,11 +1,13 @@
 """Training on several devices and hosts, with the engine each Keras backend offers.
 
-| `distribute`    | backend    | engine                             | replicas                             |
-| --------------- | ---------- | ---------------------------------- | ------------------------------------ |
-| "none"          | any        | one device                         | 1                                    |
-| "mirrored"      | TensorFlow | `tf.distribute.MirroredStrategy`   | the GPUs of this host (else its CPU) |
-| "data-parallel" | JAX        | `keras.distribution.DataParallel`  | every device of every process        |
-| "multi-worker"  | TensorFlow | refused (below)                    |                                      |
+| `distribute`    | backend    | engine                                        | replicas                             |
+| --------------- | ---------- | --------------------------------------------- | ------------------------------------ |
+| "none"          | any        | one device                                    | 1                                    |
+| "mirrored"      | TensorFlow | `tf.distribute.MirroredStrategy`              | the GPUs of this host (else its CPU) |
+| "multi-worker"  | TensorFlow | `tf.distribute.MultiWorkerMirroredStrategy`   | every device of every worker         |
+| "data-parallel" | JAX        | `keras.distribution.DataParallel`             | every device of every process        |
+| "data-parallel" | PyTorch    | `keras.distribution.DataParallel`, run by     | one per process                      |
+|                 |            | Keras as `DistributedDataParallel`            |                                      |
 
 Each is synchronous data parallelism: every replica holds all the weights,
 takes its slice of each batch, and the gradients are averaged before every
@@ -13,22 +15,21 @@ update, so a run of global batch B on N replicas follows the one-device run of
 batch B. The batch size of a recipe is that global batch and must divide by
 the replicas; the learning rate stays the recipe's.
 
-Refused, each with its reason, rather than run on one device:
-- the PyTorch backend: the installed Keras' PyTorch distribution (DTensor
-  over `torch.distributed`) is experimental, and this package does not test it;
-- "multi-worker": Keras 3.16 cannot `fit` under
-  `tf.distribute.MultiWorkerMirroredStrategy` with more than one worker (its
-  TensorFlow trainer averages each scalar log over axis 0;
-  keras-team/keras#20585).
-
-JAX runs over several processes (hosts) when `KERAS_DISTRIBUTION_JOB_ADDRESSES`,
-`KERAS_DISTRIBUTION_NUM_PROCESSES` and `KERAS_DISTRIBUTION_PROCESS_ID` are set
-(`keras.distribution.initialize` reads them). Process 0, the chief, writes
-every output into the run's folder, which all processes read and must share.
-Under JAX, saving and loading the weights are collectives that every process
-must join: the others write the same files into a scratch folder they then
-delete (`Distribution.is_chief`), and each decision to stop is agreed by all
-(`Distribution.any_process`).
+Processes (hosts): "multi-worker" reads `TF_CONFIG` (two workers or more) and
+trains `multi_worker.MultiWorkerPWOC3D`, which steps around two calls of Keras'
+TensorFlow trainer that fail under that strategy (keras-team/keras#20585).
+"data-parallel" runs over several processes when
+`KERAS_DISTRIBUTION_JOB_ADDRESSES`, `KERAS_DISTRIBUTION_NUM_PROCESSES` and
+`KERAS_DISTRIBUTION_PROCESS_ID` are set (`keras.distribution.initialize` reads
+them); under PyTorch also when `torchrun` started the processes (its
+`WORLD_SIZE`, `RANK`, `MASTER_ADDR`, `MASTER_PORT`), and only so: PyTorch runs
+one process per device, over gloo on CPUs and NCCL on GPUs. Each engine shards
+the tf.data pipeline between the processes. Process 0, the chief, writes every
+output into the run's folder, which all processes read and must share. Saving
+and loading the weights may be collectives that every process must join (they
+are under JAX and TensorFlow's strategies): the others write the same files
+into a scratch folder they then delete (`Distribution.is_chief`), and each
+decision to stop is agreed by all (`Distribution.any_process`).
 """
 
 import contextlib
@@ -39,9 +40,10 @@ import keras
 
 from pwoc3d_keras.constants import DISTRIBUTIONS
 from pwoc3d_keras.errors import PWOC3DError
+from pwoc3d_keras.models import PWOC3D
 
-_BACKENDS = {"mirrored": "tensorflow", "multi-worker": "tensorflow", "data-parallel": "jax"}
-_JAX_PROCESS_VARIABLES = ("KERAS_DISTRIBUTION_JOB_ADDRESSES", "KERAS_DISTRIBUTION_NUM_PROCESSES")
+_BACKENDS = {"mirrored": ("tensorflow",), "multi-worker": ("tensorflow",), "data-parallel": ("jax", "torch")}
+_PROCESS_VARIABLES = ("KERAS_DISTRIBUTION_JOB_ADDRESSES", "KERAS_DISTRIBUTION_NUM_PROCESSES")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,6 +58,8 @@ class Distribution:
         is_chief: whether this process writes the run's outputs.
         any_process: flag -> whether it is set in any process; a collective
             when there are several, so all must call it at the same point.
+        model_class: the `PWOC3D` class the run trains (multi_worker.py's
+            under "multi-worker").
     """
 
     name: str
@@ -64,6 +68,7 @@ class Distribution:
     processes: int = 1
     is_chief: bool = True
     any_process: object = bool
+    model_class: type = PWOC3D
 
     def check_batch_size(self, batch_size):
         """Raise PWOC3DError unless the global `batch_size` splits evenly over the replicas."""
@@ -86,37 +91,56 @@ def make_distribution(name="none"):
     if name == "none":
         return Distribution(name, 1, contextlib.nullcontext)
     backend = keras.backend.backend()
-    if backend != _BACKENDS[name]:
-        if backend == "torch":
-            raise PWOC3DError(
-                f"--distribute {name} is not available under the PyTorch backend: this package distributes "
-                "training with tf.distribute (KERAS_BACKEND=tensorflow) or keras.distribution "
-                "(KERAS_BACKEND=jax); Keras' PyTorch distribution is experimental and untested here"
-            )
+    if backend not in _BACKENDS[name]:
+        needed = " or ".join(_BACKENDS[name])
         raise PWOC3DError(
-            f"--distribute {name} needs the {_BACKENDS[name]} backend (KERAS_BACKEND={_BACKENDS[name]}); "
+            f"--distribute {name} needs the {needed} backend (KERAS_BACKEND={_BACKENDS[name][0]}); "
             f"this process runs {backend}"
         )
     if name == "multi-worker":
-        raise PWOC3DError(
-            "--distribute multi-worker: the installed Keras cannot fit under tf.distribute."
-            "MultiWorkerMirroredStrategy with several workers (its TensorFlow trainer averages the scalar "
-            "loss over axis 0 and fails, keras-team/keras#20585); train on several hosts with the JAX "
-            "backend instead: KERAS_BACKEND=jax, --distribute data-parallel and the KERAS_DISTRIBUTION_* "
-            "variables (docs/distributed.md)"
-        )
+        return _multi_worker()
     if name == "mirrored":
         import tensorflow as tf
 
         strategy = tf.distribute.MirroredStrategy()
         return Distribution(name, strategy.num_replicas_in_sync, strategy.scope)
-    return _data_parallel()
+    if backend == "torch":
+        return _torch_data_parallel()
+    return _jax_data_parallel()
 
 
-def _data_parallel():
+def _multi_worker():
+    import tensorflow as tf
+
+    from pwoc3d_keras.training.multi_worker import MultiWorkerPWOC3D
+
+    cluster = tf.distribute.cluster_resolver.TFConfigClusterResolver()
+    workers = cluster.cluster_spec().num_tasks("worker") if "worker" in cluster.cluster_spec().jobs else 0
+    if workers < 2:
+        raise PWOC3DError(
+            "--distribute multi-worker trains over several hosts: set TF_CONFIG in each process with the "
+            "cluster's workers and this process's index (docs/distributed.md); one host's devices train "
+            "with --distribute mirrored"
+        )
+    strategy = tf.distribute.MultiWorkerMirroredStrategy(cluster_resolver=cluster)
+
+    def any_process(flag):
+        flags = strategy.run(lambda: tf.constant(1 if flag else 0))
+        # tf.distribute reduces by SUM or MEAN only.
+        return bool(strategy.reduce("SUM", flags, axis=None))
+
+    return Distribution("multi-worker", strategy.num_replicas_in_sync, strategy.scope, workers,
+                        cluster.task_id == 0, any_process, MultiWorkerPWOC3D)
+
+
+def _several_processes():
+    return all(os.environ.get(variable) for variable in _PROCESS_VARIABLES)
+
+
+def _jax_data_parallel():
     import jax
 
-    if all(os.environ.get(variable) for variable in _JAX_PROCESS_VARIABLES):
+    if _several_processes():
         # The CPUs of several processes exchange through gloo; GPUs and TPUs
         # keep their own collectives.
         jax.config.update("jax_cpu_collectives_implementation", "gloo")
@@ -133,3 +157,25 @@ def _data_parallel():
         return bool(multihost_utils.process_allgather(jax.numpy.asarray(bool(flag))).any())
 
     return Distribution("data-parallel", len(devices), scope, processes, jax.process_index() == 0, any_process)
+
+
+def _torch_data_parallel():
+    import torch
+
+    if not (_several_processes() or os.environ.get("WORLD_SIZE")):
+        raise PWOC3DError(
+            "--distribute data-parallel under PyTorch runs one process per device: start them with torchrun "
+            "(torchrun --nproc-per-node N -m pwoc3d_keras.cli train ...) or set KERAS_DISTRIBUTION_JOB_ADDRESSES, "
+            "KERAS_DISTRIBUTION_NUM_PROCESSES and KERAS_DISTRIBUTION_PROCESS_ID in each (docs/distributed.md)"
+        )
+    keras.distribution.initialize()
+    devices = keras.distribution.list_devices()
+    scope = keras.distribution.DataParallel(devices=devices).scope
+
+    def any_process(flag):
+        value = torch.tensor([1 if flag else 0])
+        torch.distributed.all_reduce(value, op=torch.distributed.ReduceOp.MAX)
+        return bool(value.item())
+
+    processes = torch.distributed.get_world_size()
+    return Distribution("data-parallel", processes, scope, processes, torch.distributed.get_rank() == 0, any_process)

@@ -55,15 +55,16 @@ STAGE_ONE_FOLDER = "stage_fpn"
 _RECIPE_OWNED_LAYERS = ("preprocessing",)
 
 
-def build_model(variant, mean_pixel, weights=None, dtype_policy=None, width=1.0):
+def build_model(variant, mean_pixel, weights=None, dtype_policy=None, width=1.0, model_class=PWOC3D):
     """A PWOC-3D `variant` with `mean_pixel`, starting from `weights` if given.
 
     `weights` is anything `load_pwoc3d` reads; its variant may differ from
     `variant` (e.g. "fpn" weights into a "full" model): every layer the two
     share is copied, the rest keeps its initialisation. The mean pixel stays
-    `mean_pixel`. `dtype_policy` and `width` as in `PWOC3DConfig`.
+    `mean_pixel`. `dtype_policy` and `width` as in `PWOC3DConfig`;
+    `model_class` is `PWOC3D` or a subclass (`Distribution.model_class`).
     """
-    model = PWOC3D(PWOC3DConfig(variant=variant, mean_pixel=mean_pixel, dtype_policy=dtype_policy, width=width))
+    model = model_class(PWOC3DConfig(variant=variant, mean_pixel=mean_pixel, dtype_policy=dtype_policy, width=width))
     if weights is not None:
         copy_shared_weights(load_pwoc3d(weights), model, skip=_RECIPE_OWNED_LAYERS)
     return model
@@ -175,8 +176,11 @@ def _fit_stage(model, run, output_dir, epochs, initial_epoch, stage_budget=None)
     compile_for_recipe(model, run.recipe, run.steps_per_epoch, initial_epoch * run.steps_per_epoch,
                        run.jit_compile, run.run_eagerly)
     budget = [b for b in (run.budget, stage_budget) if b is not None]
+    # Only the chief reports progress: torchrun, like a cluster's log
+    # collector, merges every process's output into one stream.
+    verbose = run.verbose if chief else 0
     # Keras adds its own bar, of every metric, unless the list holds one.
-    progress = [ProgressBar()] if run.verbose else []
+    progress = [ProgressBar()] if verbose else []
     return model.fit(
         train_data,
         epochs=epochs,
@@ -184,7 +188,7 @@ def _fit_stage(model, run, output_dir, epochs, initial_epoch, stage_budget=None)
         steps_per_epoch=run.steps_per_epoch,
         validation_data=val_data,
         callbacks=training_callbacks(output_dir, is_chief=chief) + budget + progress + list(run.callbacks),
-        verbose=run.verbose,
+        verbose=verbose,
         # The dataset shuffles itself; Keras warns that it ignores its own shuffle.
         shuffle=False,
     )
@@ -336,7 +340,8 @@ def _train_stages(run, output_dir, variant, staged, weights, dtype_policy, width
     # Once the full stage has backed up an epoch, the first stage is over: a
     # rerun, one with more epochs too, resumes the full model from its backup.
     staged = staged and _first_backup(os.path.join(output_dir, BACKUP_FOLDER)) is None
-    model = build_model("fpn" if staged else variant, recipe.mean_pixel, weights, dtype_policy, width)
+    model_class = run.distribution.model_class
+    model = build_model("fpn" if staged else variant, recipe.mean_pixel, weights, dtype_policy, width, model_class)
     if staged:
         # The first stage's own deadline keeps time for the second, so a slow
         # machine still ends with the occlusion-aware model.
@@ -347,7 +352,7 @@ def _train_stages(run, output_dir, variant, staged, weights, dtype_policy, width
                              stage_budget=stage_budget)
         if run.budget is not None and run.budget.stopped:
             return model, history
-        full = build_model("full", recipe.mean_pixel, dtype_policy=dtype_policy, width=width)
+        full = build_model("full", recipe.mean_pixel, dtype_policy=dtype_policy, width=width, model_class=model_class)
         copy_shared_weights(model, full)
         model = full
     history = _fit_stage(model, run, output_dir, recipe.epochs, initial_epoch=first_epoch)

@@ -7,10 +7,11 @@ check runs in its own interpreter:
         trains a few steps on one device and under DISTRIBUTE from the same
         weights and data, and writes FOLDER/compare.json: the largest
         |difference| of each weight, relative to that weight's largest |value|.
-        TensorFlow gets two logical CPU devices; JAX its devices from XLA_FLAGS.
+        "mirrored" gets two logical CPU devices; JAX its devices from XLA_FLAGS;
+        PyTorch and "multi-worker" run as one of two processes, the chief writes.
     python distributed_child.py train DISTRIBUTE FOLDER
         `pwoc3d_keras.training.train` under DISTRIBUTE: two epochs of two
-        steps into FOLDER/run.
+        steps into FOLDER/run (under PyTorch, as one of two processes).
     python distributed_child.py cli WATCHED LOG ARGUMENTS...
         `pwoc3d ARGUMENTS` with the synthetic recipe shrunk to 64x128 frames
         (KERAS_DISTRIBUTION_* from the environment); every file this process
@@ -26,11 +27,21 @@ import sys
 import keras
 import numpy as np
 
-if keras.backend.backend() == "tensorflow" and sys.argv[1] != "cli":
+if keras.backend.backend() == "tensorflow" and sys.argv[1] != "cli" and sys.argv[2] == "mirrored":
     import tensorflow as tf
 
     (cpu,) = tf.config.list_physical_devices("CPU")
     tf.config.set_logical_device_configuration(cpu, [tf.config.LogicalDeviceConfiguration()] * 2)
+
+if keras.backend.backend() == "torch":
+    import torch
+
+    # One CPU thread per process, as one device per process. With two threads
+    # PyTorch's CPU kernels do not repeat their float32 sums from run to run,
+    # and this network's gradient jumps at that level (scaling every weight by
+    # 1 + 1e-5 noise changes a gradient by 1 %), so two runs of the same three
+    # steps ended up to 1.4e-2 of a weight apart; with one thread they repeat.
+    torch.set_num_threads(1)
 
 from pwoc3d_keras import cli  # noqa: E402
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig  # noqa: E402
@@ -63,6 +74,10 @@ def compare(distribute, folder):
     # initialisations came close to diverging within the three steps (one
     # went to NaN), which amplified the two runs' rounding differences past
     # the bound; seeded at 0.01 they stay near 1e-6 for seeds 0 and 1.
+    # MultiWorkerMirroredStrategy must exist before TensorFlow's first
+    # operation; PyTorch's process group starts after the one-device run, so
+    # that Keras does not wrap that run in DistributedDataParallel.
+    distributions = {"many": make_distribution(distribute)} if distribute == "multi-worker" else {}
     recipe = recipes.get_recipe("synthetic", frame_size=(64, 64), synthetic_size=(2, 2), batch_size=2,
                                 crop_size=None, augment=False, vertical_flip=False, temporal_flip=False)
     train_source, val_source = recipe_sources(recipe, None, seed=0)
@@ -70,10 +85,10 @@ def compare(distribute, folder):
     start = _weights(PWOC3D(PWOC3DConfig(variant="basic")))
     trained = {}
     for key, name in (("one", "none"), ("many", distribute)):
-        distribution = make_distribution(name)
+        distribution = distributions.get(key) or make_distribution(name)
         replicas = distribution.replicas
         with distribution.scope():
-            model = PWOC3D(PWOC3DConfig(variant="basic"))
+            model = distribution.model_class(PWOC3DConfig(variant="basic"))
             model.set_weights(list(start.values()))
             losses, loss_weights = multiscale_loss(recipe.loss, recipe.loss_weights)
             model.compile(optimizer=keras.optimizers.SGD(0.01), loss=losses, loss_weights=loss_weights)
@@ -87,15 +102,19 @@ def compare(distribute, folder):
         return {path: float(np.max(np.abs(a[path] - b[path])) / max(float(np.max(np.abs(a[path]))), 1e-12))
                 for path in a}
 
-    with open(os.path.join(folder, "compare.json"), "w") as f:
-        json.dump({"difference": relative(one, many), "moved": relative(one, start),
-                   "replicas": replicas}, f)
+    if distribution.is_chief:
+        with open(os.path.join(folder, "compare.json"), "w") as f:
+            json.dump({"difference": relative(one, many), "moved": relative(one, start),
+                       "replicas": replicas}, f)
 
 
 def run_train(distribute, folder):
     recipe = recipes.get_recipe("synthetic", frame_size=(64, 64), synthetic_size=(4, 2), batch_size=2,
-                                steps_per_epoch=2).with_epochs(2)
-    train(recipe, os.path.join(folder, "run"), variant="basic", staged=False, verbose=0, distribute=distribute)
+                                steps_per_epoch=2)
+    # A budget that never runs out, so that every step asks all processes whether to stop (a collective);
+    # `epochs` keeps the synthetic recipe from stretching its epochs to the budget.
+    train(recipe, os.path.join(folder, "run"), variant="basic", staged=False, epochs=2, verbose=0,
+          distribute=distribute, time_budget=3600)
 
 
 _WRITING_EVENTS = ("os.rename", "os.remove", "os.mkdir", "os.rmdir", "os.truncate", "shutil.copyfile")

@@ -30,13 +30,17 @@ from pwoc3d_keras.training.trainer import train
 CHILD = os.path.join(os.path.dirname(__file__), "distributed_child.py")
 # Of each weight's largest |value|, after three seeded SGD steps at 0.01
 # (distributed_child.py). Measured worst: 1.1e-6 (TensorFlow, two logical
-# CPUs) and 1.3e-6 to 1.8e-6 (JAX, two host devices); the median weight
-# differs by 7e-8 (docs/distributed.md).
+# CPUs), 1.3e-6 to 1.8e-6 (JAX, two host devices) and 3.0e-6 (PyTorch, two
+# processes); the median weight differs by 7e-8 (docs/distributed.md).
 SAME_WEIGHTS = 1e-3
-# Each engine on two devices of this CPU: two logical TensorFlow CPUs, two XLA host devices.
+# Each engine on two devices of this CPU: two logical TensorFlow CPUs, two XLA host devices,
+# two PyTorch processes (DistributedDataParallel over gloo, one CPU device each), two
+# TensorFlow workers (MultiWorkerMirroredStrategy, one CPU each).
 TWO_REPLICAS = pytest.mark.parametrize("distribute, backend, flags", [
     ("mirrored", "tensorflow", None),
     ("data-parallel", "jax", "--xla_force_host_platform_device_count=2"),
+    ("data-parallel", "torch", None),
+    ("multi-worker", "tensorflow", None),
 ])
 
 
@@ -52,22 +56,27 @@ def test_an_unknown_distribution_is_named():
 
 
 def test_a_distribution_of_another_backend_names_the_one_it_needs():
-    with pytest.raises(PWOC3DError, match=r"--distribute data-parallel needs the jax backend \(KERAS_BACKEND=jax\); "
-                                          r"this process runs tensorflow"):
+    with pytest.raises(PWOC3DError, match=r"--distribute data-parallel needs the jax or torch backend "
+                                          r"\(KERAS_BACKEND=jax\); this process runs tensorflow"):
         make_distribution("data-parallel")
 
 
 @pytest.mark.extra_large
-def test_the_pytorch_backend_refuses_to_distribute_rather_than_train_on_one_device():
-    code = "from pwoc3d_keras.training.distribution import make_distribution; make_distribution('mirrored')"
+@pytest.mark.parametrize("distribute, message", [
+    ("mirrored", "--distribute mirrored needs the tensorflow backend (KERAS_BACKEND=tensorflow); this process runs torch"),
+    ("data-parallel", "--distribute data-parallel under PyTorch runs one process per device: start them with torchrun"),
+])
+def test_pytorch_refuses_what_would_train_on_one_device(distribute, message):
+    code = f"from pwoc3d_keras.training.distribution import make_distribution; make_distribution({distribute!r})"
     result = subprocess.run([sys.executable, "-c", code], env=_environment(KERAS_BACKEND="torch"),
                             capture_output=True, text=True, timeout=300)
     assert result.returncode != 0
-    assert "--distribute mirrored is not available under the PyTorch backend" in result.stderr
+    assert message in result.stderr
 
 
-def test_tensorflow_multi_worker_is_refused_with_the_keras_defect_and_the_way_around_it():
-    with pytest.raises(PWOC3DError, match=r"keras-team/keras#20585\); train on several hosts with the JAX backend"):
+def test_multi_worker_without_several_workers_in_tf_config_says_what_to_set(monkeypatch):
+    monkeypatch.delenv("TF_CONFIG", raising=False)
+    with pytest.raises(PWOC3DError, match=r"--distribute multi-worker trains over several hosts: set TF_CONFIG"):
         make_distribution("multi-worker")
 
 
@@ -99,10 +108,28 @@ def test_a_process_that_is_not_the_chief_writes_nothing(tmp_path):
 
 
 def _run_child(mode, distribute, backend, flags, folder):
+    """One child process; two under PyTorch (started by torchrun) and TensorFlow's multi-worker (TF_CONFIG)."""
     env = _environment(KERAS_BACKEND=backend, **({"XLA_FLAGS": flags} if flags else {}))
-    result = subprocess.run([sys.executable, CHILD, mode, distribute, str(folder)], env=env,
+    argv = [CHILD, mode, distribute, str(folder)]
+    if distribute == "multi-worker":
+        workers = [f"127.0.0.1:{port}" for port in _free_ports(2)]
+        children = [subprocess.Popen([sys.executable] + argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                     text=True, env={**env, "TF_CONFIG": json.dumps(
+                                         {"cluster": {"worker": workers}, "task": {"type": "worker", "index": i}})})
+                    for i in range(2)]
+        try:
+            outputs = [child.communicate(timeout=900)[0] for child in children]
+        finally:
+            for child in children:
+                child.kill()
+        assert [child.returncode for child in children] == [0, 0], outputs[0][-3000:] + outputs[1][-3000:]
+        return
+    # torchrun sets WORLD_SIZE, RANK and MASTER_ADDR / MASTER_PORT (a free port
+    # with --standalone) in each process; the kill test below uses KERAS_DISTRIBUTION_*.
+    launcher = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", "2"]
+    result = subprocess.run((launcher if backend == "torch" else [sys.executable]) + argv, env=env,
                             capture_output=True, text=True, timeout=900)
-    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
 
 
 @pytest.mark.extra_large
@@ -138,8 +165,8 @@ def _free_ports(count):
     return ports
 
 
-def _start_workers(run, tmp_path, attempt, epochs=2):
-    """Two JAX processes of one data-parallel run, connected through 127.0.0.1."""
+def _start_workers(run, tmp_path, attempt, backend, epochs=2):
+    """Two processes of one data-parallel run (JAX or PyTorch), connected through 127.0.0.1."""
     addresses = ",".join(f"127.0.0.1:{port}" for port in _free_ports(2))
     workers = []
     for index in range(2):
@@ -149,7 +176,7 @@ def _start_workers(run, tmp_path, attempt, epochs=2):
         argv = [sys.executable, CHILD, "cli", str(run), str(log), "train", "--output", str(run), "--epochs",
                 str(epochs), "--steps-per-epoch", "2", "--batch-size", "2", "--variant", "basic", "--no-staged",
                 "--time-budget", "60", "--distribute", "data-parallel"]
-        env = _environment(KERAS_BACKEND="jax", KERAS_DISTRIBUTION_JOB_ADDRESSES=addresses,
+        env = _environment(KERAS_BACKEND=backend, KERAS_DISTRIBUTION_JOB_ADDRESSES=addresses,
                            KERAS_DISTRIBUTION_NUM_PROCESSES="2", KERAS_DISTRIBUTION_PROCESS_ID=str(index))
         workers.append((subprocess.Popen(argv, env=env, stdout=out, stderr=subprocess.STDOUT), out, log))
     return workers
@@ -171,10 +198,11 @@ def _committed_epochs(run):
 
 
 @pytest.mark.extra_large
-def test_a_killed_two_process_run_resumes_from_the_chiefs_backup(tmp_path):
-    """Two JAX processes on 127.0.0.1: process 1 is killed after epoch 1 is backed up; a rerun ends the run."""
+@pytest.mark.parametrize("backend", ["jax", "torch"])
+def test_a_killed_two_process_run_resumes_from_the_chiefs_backup(tmp_path, backend):
+    """Two processes on 127.0.0.1: process 1 is killed after epoch 1 is backed up; a rerun ends the run."""
     run = tmp_path / "run"
-    workers = _start_workers(run, tmp_path, attempt=1)
+    workers = _start_workers(run, tmp_path, attempt=1, backend=backend)
     try:
         deadline = time.monotonic() + 600
         while not _committed_epochs(run):
@@ -188,7 +216,7 @@ def test_a_killed_two_process_run_resumes_from_the_chiefs_backup(tmp_path):
         _end(workers)
     assert max(_committed_epochs(run)) < 2
 
-    workers = _start_workers(run, tmp_path, attempt=2)
+    workers = _start_workers(run, tmp_path, attempt=2, backend=backend)
     try:
         for process, _, _ in workers:
             process.wait(timeout=900)
@@ -202,8 +230,9 @@ def test_a_killed_two_process_run_resumes_from_the_chiefs_backup(tmp_path):
     assert max(_committed_epochs(run)) == 2
     assert (run / BEST_WEIGHTS).is_file() and (run / BEST_RECORD).is_file() and (run / "results.txt").is_file()
     assert "Epoch 1/2" not in outputs[0], "the rerun started over instead of resuming"
-    # Only the chief scores the model and prints the report.
+    # Only the chief reports progress, scores the model and prints the report.
     assert "results table:" in outputs[0] and "results table:" not in outputs[1]
+    assert "Epoch 2/2" in outputs[0] and "Epoch" not in outputs[1]
     chief_writes = (tmp_path / "writes-2-0.txt").read_text().splitlines()
     # The chief's list is not empty: it committed epoch 2's backup (the audit hook sees writes).
     assert any("epoch-0002" in line for line in chief_writes), chief_writes[:5]
