@@ -55,13 +55,27 @@ def scale_factor(text):
 
 
 def add_precision_argument(parser):
-    """`--precision`, the dtype the convolutions compute in; `run` reads `PRECISIONS[args.precision]`."""
+    """`--precision`, the dtype the convolutions compute in; `run` reads it with `dtype_policy(args)`."""
     from pwoc3d_keras.constants import PRECISIONS
 
     parser.add_argument("--precision", choices=tuple(PRECISIONS), default="float32",
                         help="dtype the convolutions compute in (default %(default)s); bfloat16 and float16 are "
                              "Keras' mixed_bfloat16 and mixed_float16 policies: float32 weights, warps, cost "
                              "volumes and outputs (see docs/precision.md)")
+
+
+def dtype_policy(args, runs_here=True):
+    """The Keras policy of `--precision`; warns on stderr when bfloat16 would be slower on this machine.
+
+    `runs_here`: False for a model that runs elsewhere (an export).
+    """
+    from pwoc3d_keras.constants import PRECISIONS
+    from pwoc3d_keras.models.precision import slow_bfloat16_reason
+
+    reason = slow_bfloat16_reason() if runs_here and args.precision == "bfloat16" else None
+    if reason:
+        print(f"pwoc3d: warning: {reason}", file=sys.stderr)
+    return PRECISIONS[args.precision]
 
 
 def build_parser():

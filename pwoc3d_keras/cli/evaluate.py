@@ -1,7 +1,7 @@
 """`pwoc3d evaluate`: EPE and KITTI outlier rates of weights on a dataset split."""
 
-from pwoc3d_keras.cli import EXIT_OK, add_precision_argument, whole_number
-from pwoc3d_keras.constants import DATASETS, PRECISIONS
+from pwoc3d_keras.cli import EXIT_OK, add_precision_argument, dtype_policy, whole_number
+from pwoc3d_keras.constants import DATASETS
 
 
 def add_parser(subparsers):
@@ -34,7 +34,7 @@ def run(args):
     from pwoc3d_keras.training.sources import dataset_split
 
     source = dataset_split(args.dataset, args.split, args.data_root, args.ground_truth)
-    model = load_pwoc3d(args.weights, dtype_policy=PRECISIONS[args.precision])
+    model = load_pwoc3d(args.weights, dtype_policy=dtype_policy(args))
     frames = len(source) if args.limit is None else min(args.limit, len(source))
     print(f"scoring {args.weights} on {args.dataset} {args.split} ({frames} frames) in {args.precision}")
     results = score(model, source, limit=args.limit)

@@ -1,7 +1,6 @@
 """`pwoc3d export`: PWOC-3D weights to a SavedModel, an ONNX file or a .keras file."""
 
-from pwoc3d_keras.cli import EXIT_OK, add_precision_argument, whole_number
-from pwoc3d_keras.constants import PRECISIONS
+from pwoc3d_keras.cli import EXIT_OK, add_precision_argument, dtype_policy, whole_number
 
 # pwoc3d_keras.export.FORMATS, spelled out so that `pwoc3d --help` does not load TensorFlow.
 FORMATS = ("saved_model", "onnx", "keras")
@@ -53,7 +52,7 @@ def run(args):
 
     output = export_pwoc3d(
         args.weights, args.output, format=args.format, overwrite=args.overwrite, opset=args.opset,
-        dtype_policy=PRECISIONS[args.precision],
+        dtype_policy=dtype_policy(args, runs_here=False),
     )
     print(f"wrote {output} ({args.format}, {args.precision})")
     return EXIT_OK

@@ -4,8 +4,7 @@ import argparse
 import os
 import sys
 
-from pwoc3d_keras.cli import EXIT_FAILURE, EXIT_OK, add_precision_argument, scale_factor, whole_number
-from pwoc3d_keras.constants import PRECISIONS
+from pwoc3d_keras.cli import EXIT_FAILURE, EXIT_OK, add_precision_argument, dtype_policy, scale_factor, whole_number
 from pwoc3d_keras.contract import PRED_OCCLUSION
 
 _EPILOG = """\
@@ -95,7 +94,7 @@ def run(args):
     options = OutputOptions(args.output, args.kitti_submission, args.visualize, _calibration(args))
     samples = discover_samples(args.inputs)
     sizes = check_samples(samples)
-    model = load_pwoc3d(args.weights, dtype_policy=PRECISIONS[args.precision])
+    model = load_pwoc3d(args.weights, dtype_policy=dtype_policy(args))
     predictor = Predictor(model, args.batch_size, scale=args.scale, max_pixels=args.max_pixels)
     # Every size is checked before the output folder is touched, so a size that cannot fit
     # stops the command before it writes anything.

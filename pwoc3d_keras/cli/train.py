@@ -3,8 +3,7 @@
 import argparse
 import os
 
-from pwoc3d_keras.cli import EXIT_OK, add_precision_argument, non_negative, whole_number
-from pwoc3d_keras.constants import PRECISIONS
+from pwoc3d_keras.cli import EXIT_OK, add_precision_argument, dtype_policy, non_negative, whole_number
 
 DEFAULT_RECIPE = "synthetic"
 
@@ -77,7 +76,7 @@ def run(args):
         recipe=recipe.name, output_dir=args.output or os.path.join("runs", recipe.name), data_root=args.data_root,
         variant=args.variant, weights=args.weights, epochs=args.epochs, steps_per_epoch=args.steps_per_epoch,
         batch_size=args.batch_size, loss=args.loss, staged=args.staged,
-        time_budget=_budget_seconds(args, recipe), seed=args.seed, dtype_policy=PRECISIONS[args.precision],
+        time_budget=_budget_seconds(args, recipe), seed=args.seed, dtype_policy=dtype_policy(args),
         distribute=distribution,
     )
     if report.table is not None:

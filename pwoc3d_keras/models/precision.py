@@ -15,6 +15,13 @@ from pwoc3d_keras.constants import PRECISIONS
 
 # The policy of the float32 islands, whatever the network's.
 FLOAT32 = "float32"
+# CPU flags (as Linux names them in /proc/cpuinfo) of instructions that
+# multiply bfloat16 natively: x86's AVX512_BF16 and AMX, Arm's BF16. Without
+# them oneDNN and XLA convert every operand to float32 and back.
+BFLOAT16_CPU_FLAGS = frozenset({"avx512_bf16", "amx_bf16", "bf16"})
+# A 375x1242 frame, TensorFlow, on a 2-core Intel Xeon (Ice Lake) without them
+# (docs/precision.md): bfloat16 took 3.649 s, float32 1.214 s.
+SLOW_BFLOAT16_RATIO = 3.0
 
 
 def resolve_policy(dtype_policy=None):
@@ -52,3 +59,34 @@ def sub_network(inputs, outputs, name, dtype_policy):
     model = keras.Model(inputs, outputs, name=name)
     model.dtype_policy = dtype_policy
     return model
+
+
+def cpu_flags(cpuinfo="/proc/cpuinfo"):
+    """The CPU's feature flags as Linux reports them ("flags" on x86, "Features" on Arm); None if unknown."""
+    try:
+        with open(cpuinfo) as f:
+            for line in f:
+                key, _, value = line.partition(":")
+                if key.strip() in ("flags", "Features"):
+                    return frozenset(value.split())
+    except OSError:
+        pass
+    return None
+
+
+def slow_bfloat16_reason(devices=None, cpuinfo="/proc/cpuinfo"):
+    """Why bfloat16 would run slower than float32 here, or None when it should not.
+
+    It does on a CPU without native bfloat16 products (`BFLOAT16_CPU_FLAGS`).
+    `devices` defaults to `keras.distribution.list_devices()` (accelerators
+    first, CPUs only when there are none); a CPU whose flags `cpuinfo` does not
+    give (not Linux) is not judged.
+    """
+    devices = keras.distribution.list_devices() if devices is None else devices
+    if not all(str(device).lower().startswith("cpu") for device in devices):
+        return None
+    flags = cpu_flags(cpuinfo)
+    if flags is None or flags & BFLOAT16_CPU_FLAGS:
+        return None
+    return (f"this CPU has no bfloat16 instructions (AVX512_BF16, AMX or Arm BF16), so bfloat16 runs about "
+            f"{SLOW_BFLOAT16_RATIO:g}x slower than float32 here (docs/precision.md); use --precision float32")

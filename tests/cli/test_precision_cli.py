@@ -4,8 +4,10 @@ import os
 
 import pytest
 
-from pwoc3d_keras.cli import build_parser, main
+from pwoc3d_keras.cli import build_parser, dtype_policy, main
+from pwoc3d_keras.constants import PRECISIONS
 from pwoc3d_keras.models import load_pwoc3d
+from pwoc3d_keras.models import precision as precision_module
 
 COMMANDS = {
     "predict": ["predict", "weights.keras", "a.png", "-o", "out"],
@@ -48,3 +50,17 @@ def test_a_keras_export_keeps_the_precision(recipe_checkpoint, tmp_path):
                  "--precision", "bfloat16"]) == 0
     assert load_pwoc3d(output).pwoc3d_config.dtype_policy == "mixed_bfloat16"
     assert load_pwoc3d(output, dtype_policy="float32").pwoc3d_config.dtype_policy == "float32"
+
+
+@pytest.mark.parametrize("precision, runs_here, warned", [
+    ("bfloat16", True, True),
+    ("bfloat16", False, False),   # an export runs elsewhere
+    ("float32", True, False),
+    ("float16", True, False),
+])
+def test_bfloat16_on_a_cpu_without_it_warns_once(monkeypatch, capsys, precision, runs_here, warned):
+    monkeypatch.setattr(precision_module, "slow_bfloat16_reason", lambda: "bfloat16 is slow here")
+    args = build_parser().parse_args(COMMANDS["predict"] + ["--precision", precision])
+    assert dtype_policy(args, runs_here) == PRECISIONS[precision]
+    expected = "pwoc3d: warning: bfloat16 is slow here\n" if warned else ""
+    assert capsys.readouterr().err == expected

@@ -7,6 +7,7 @@ import pytest
 from pwoc3d_keras.contract import IMAGE_KEYS, PRED_OCCLUSION, PRED_SCENE_FLOW
 from pwoc3d_keras.layers import CostVolume, OcclusionMask, Postprocessing, Preprocessing, SceneFlowWarp
 from pwoc3d_keras.models import PWOC3DConfig, PWOC3DLayer, load_pwoc3d
+from pwoc3d_keras.models.precision import SLOW_BFLOAT16_RATIO, cpu_flags, slow_bfloat16_reason
 from pwoc3d_keras.training.pipeline import make_dataset
 from pwoc3d_keras.training.recipes import get_recipe
 from pwoc3d_keras.training.sources import dataset_split
@@ -169,3 +170,35 @@ def test_fit_lowers_the_loss(policy):
     assert np.all(np.isfinite(losses))
     assert losses[-1] < 0.8 * losses[0], losses
     assert {keras.backend.standardize_dtype(w.dtype) for w in model.weights} == {"float32"}
+
+
+X86_CPUINFO = "processor\t: 0\nmodel name\t: Intel(R) Xeon(R) Processor\nflags\t\t: fpu avx2 avx512f avx512_vnni\n\n"
+ARM_CPUINFO = "processor\t: 0\nFeatures\t: fp asimd bf16 i8mm\nCPU implementer\t: 0x41\n"
+
+
+@pytest.mark.parametrize("text, flags", [
+    (X86_CPUINFO, {"fpu", "avx2", "avx512f", "avx512_vnni"}),
+    (ARM_CPUINFO, {"fp", "asimd", "bf16", "i8mm"}),
+    ("processor\t: 0\n", None),
+])
+def test_cpu_flags_are_read_from_cpuinfo_on_x86_and_arm(tmp_path, text, flags):
+    (tmp_path / "cpuinfo").write_text(text)
+    assert cpu_flags(tmp_path / "cpuinfo") == flags
+    assert cpu_flags(tmp_path / "missing") is None
+
+
+@pytest.mark.parametrize("devices, text, slow", [
+    (["cpu:0"], X86_CPUINFO, True),                                      # Ice Lake, Cascade Lake
+    (["cpu:0"], X86_CPUINFO.replace("avx512f", "avx512f avx512_bf16"), False),  # Cooper Lake, Zen 4
+    (["cpu:0"], X86_CPUINFO.replace("avx512f", "avx512f amx_bf16"), False),     # Sapphire Rapids
+    (["cpu:0"], ARM_CPUINFO, False),                                     # Arm with BF16
+    (["gpu:0"], X86_CPUINFO, False),                                     # the network runs on the GPU
+    (["cpu:0"], "processor\t: 0\n", False),                             # flags unknown: not judged
+])
+def test_bfloat16_is_called_slow_only_on_a_cpu_without_bfloat16_instructions(tmp_path, devices, text, slow):
+    (tmp_path / "cpuinfo").write_text(text)
+    reason = slow_bfloat16_reason(devices, tmp_path / "cpuinfo")
+    if not slow:
+        assert reason is None
+    else:
+        assert "no bfloat16 instructions" in reason and f"{SLOW_BFLOAT16_RATIO:g}x slower than float32" in reason
