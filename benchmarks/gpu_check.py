@@ -34,7 +34,7 @@ import sys
 import tempfile
 import time
 
-from inference import HEIGHT, WIDTH, _forward, _images
+from inference import HEIGHT, WIDTH, _forward, _images, _model
 from machine import describe
 
 TESTS = pathlib.Path(__file__).resolve().parents[1] / "tests"
@@ -84,11 +84,7 @@ def _parity(precision, folder):
 def _seconds_per_frame(backend, precision, runs):
     import keras
 
-    from pwoc3d_keras.constants import PRECISIONS as POLICIES
-    from pwoc3d_keras.models import PWOC3D, PWOC3DConfig
-
-    model = PWOC3D(PWOC3DConfig(variant="full", dtype_policy=POLICIES[precision]))
-    forward = _forward(model, backend)
+    forward = _forward(_model(None, "full", precision), backend)
     images = _images()
     times = []
     for _ in range(runs + 2):
