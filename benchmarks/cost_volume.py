@@ -1,0 +1,136 @@
+"""Milliseconds of one cost volume, per backend: `correlation` and the product-and-sum form it replaced.
+
+For the level-2 and level-3 shapes of a 375x1242 frame (the network runs at
+384x1280: 96x320 with 32 channels, 48x160 with 64), batch 1, r = 4, the 2D
+(81 shifts) and 1D (9 shifts) volumes are timed forward and forward plus the
+gradient with respect to both inputs, compiled as the backend does best
+(`tf.function`, `jax.jit`, PyTorch eager), median of --runs calls after one
+warm-up call. "einsum" is `pwoc3d_keras.layers.cost_volume.correlation`; "sum"
+is the same gather with the channel sum written as `sum(features * shifted)`,
+which XLA fuses with the gather into one slow loop. Each backend runs in its
+own process; the first line names the machine.
+
+    python benchmarks/cost_volume.py [--runs 7] [--backends tensorflow jax torch]
+"""
+
+import argparse
+import itertools
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+from machine import describe
+
+SHAPES = ((96, 320, 32), (48, 160, 64))
+SEARCH_RANGE = 4
+
+
+def _product_and_sum(features, warped, offsets):
+    """`correlation` with the channel sum as a product and a sum."""
+    from keras import ops
+
+    dys, dxs = [dy for dy, _ in offsets], [dx for _, dx in offsets]
+    top, bottom = max(0, -min(dys)), max(0, max(dys))
+    left, right = max(0, -min(dxs)), max(0, max(dxs))
+    padded = ops.pad(warped, ((0, 0), (top, bottom), (left, right), (0, 0)))
+    height, width = features.shape[1], features.shape[2]
+    columns = ops.arange(width)[:, None]
+    costs = []
+    for dy, run in itertools.groupby(offsets, key=lambda offset: offset[0]):
+        rows = padded[:, top + dy: top + dy + height]
+        shifts = ops.convert_to_tensor([left + dx for _, dx in run])
+        shifted = ops.take(rows, columns + shifts[None, :], axis=2)
+        costs.append(ops.sum(features[:, :, :, None, :] * shifted, axis=-1))
+    return ops.concatenate(costs, axis=-1) / math.sqrt(features.shape[-1])
+
+
+def _compiled(volume, backend):
+    """(forward, forward and gradient) of `volume(features, warped)`, compiled for `backend`."""
+    if backend == "tensorflow":
+        import tensorflow as tf
+
+        def gradient(a, b):
+            with tf.GradientTape() as tape:
+                tape.watch([a, b])
+                loss = tf.reduce_sum(tf.square(volume(a, b)))
+            return tape.gradient(loss, [a, b])
+
+        return tf.function(volume), tf.function(gradient)
+    if backend == "jax":
+        import jax
+        import jax.numpy as jnp
+
+        return jax.jit(volume), jax.jit(jax.grad(lambda a, b: jnp.sum(jnp.square(volume(a, b))), argnums=(0, 1)))
+    import torch
+
+    def forward(a, b):
+        with torch.no_grad():
+            return volume(a, b)
+
+    def gradient(a, b):
+        a, b = a.detach().requires_grad_(), b.detach().requires_grad_()
+        return torch.autograd.grad(torch.sum(torch.square(volume(a, b))), [a, b])
+
+    return forward, gradient
+
+
+def _measure(runs):
+    import keras
+    import numpy as np
+
+    from pwoc3d_keras.layers.cost_volume import correlation, displacements
+
+    backend = keras.backend.backend()
+    rng = np.random.default_rng(0)
+    rows = []
+    for height, width, channels in SHAPES:
+        a, b = (keras.ops.convert_to_tensor(rng.standard_normal((1, height, width, channels), dtype=np.float32))
+                for _ in range(2))
+        for dimension in (2, 1):
+            offsets = displacements(SEARCH_RANGE, dimension)
+            row = {"shape": f"{height}x{width}x{channels}", "dimension": dimension}
+            for name, form in (("einsum", correlation), ("sum", _product_and_sum)):
+                for kind, run in zip(("forward", "gradient"),
+                                     _compiled(lambda x, y, form=form: form(x, y, offsets), backend)):
+                    keras.tree.map_structure(keras.ops.convert_to_numpy, run(a, b))
+                    times = []
+                    for _ in range(runs):
+                        start = time.perf_counter()
+                        keras.tree.map_structure(keras.ops.convert_to_numpy, run(a, b))
+                        times.append(time.perf_counter() - start)
+                    row[f"{name} {kind}"] = 1000 * float(np.median(times))
+            rows.append(row)
+    print(json.dumps({"backend": backend, "rows": rows}))
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--runs", type=int, default=7, help="timed calls per entry (default 7)")
+    parser.add_argument("--backends", nargs="+", default=["tensorflow", "jax", "torch"])
+    parser.add_argument("--measure", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.measure:
+        return _measure(args.runs)
+
+    print(f"machine: {describe()}")
+    print(f"median ms of {args.runs} calls, batch 1, r = {SEARCH_RANGE}; einsum = correlation, "
+          "sum = product and sum")
+    columns = ("einsum forward", "sum forward", "einsum gradient", "sum gradient")
+    print(f"{'backend':<12}{'shape':<12}{'volume':<8}" + "".join(f"{c:>17}" for c in columns))
+    for backend in args.backends:
+        env = {**os.environ, "KERAS_BACKEND": backend, "TF_CPP_MIN_LOG_LEVEL": "3"}
+        result = subprocess.run([sys.executable, __file__, "--measure", "--runs", str(args.runs)],
+                                env=env, capture_output=True, text=True)
+        if result.returncode != 0:
+            print(f"{backend:<12}failed: {result.stderr.strip().splitlines()[-1]}", flush=True)
+            continue
+        for row in json.loads(result.stdout.strip().splitlines()[-1])["rows"]:
+            print(f"{backend:<12}{row['shape']:<12}{str(row['dimension']) + 'D':<8}"
+                  + "".join(f"{row[c]:>17.1f}" for c in columns), flush=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
