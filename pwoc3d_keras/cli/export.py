@@ -2,8 +2,10 @@
 
 from pwoc3d_keras.cli import EXIT_OK, add_precision_argument, dtype_policy, whole_number
 
-# pwoc3d_keras.export.FORMATS, spelled out so that `pwoc3d --help` does not load TensorFlow.
+# pwoc3d_keras.export.FORMATS and export.quantization.QUANTIZATIONS, spelled
+# out so that `pwoc3d --help` does not load TensorFlow.
 FORMATS = ("saved_model", "onnx", "keras")
+QUANTIZATIONS = ("int8",)
 
 
 def add_parser(subparsers):
@@ -43,6 +45,13 @@ def add_parser(subparsers):
         help="ONNX opset version (default: 17, which onnxruntime >= 1.11 reads; "
              "ignored by the other formats)",
     )
+    parser.add_argument(
+        "--quantize", choices=QUANTIZATIONS, default=None,
+        help="ONNX only, from float32: compute the convolutions in int8 (weights per channel, "
+             "activations calibrated on synthetic scenes), the warps, cost volumes and estimates "
+             "in float32; needs onnxruntime (pip install 'pwoc3d-keras[onnx]'). "
+             "See docs/serving.md for its speed and accuracy",
+    )
     add_precision_argument(parser)
     parser.set_defaults(run=run)
 
@@ -52,7 +61,7 @@ def run(args):
 
     output = export_pwoc3d(
         args.weights, args.output, format=args.format, overwrite=args.overwrite, opset=args.opset,
-        dtype_policy=dtype_policy(args, runs_here=False),
+        dtype_policy=dtype_policy(args, runs_here=False), quantize=args.quantize,
     )
-    print(f"wrote {output} ({args.format}, {args.precision})")
+    print(f"wrote {output} ({args.format}, {args.quantize or args.precision})")
     return EXIT_OK

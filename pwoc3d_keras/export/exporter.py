@@ -1,12 +1,14 @@
 """`export_pwoc3d`: check, load, write in a temporary place, rename."""
 
 import os
+import tempfile
 
 import keras
 
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.export.onnx import DEFAULT_OPSET, ONNX_POLICIES
 from pwoc3d_keras.export.paths import atomic_directory, check_output
+from pwoc3d_keras.export.quantization import QUANTIZATIONS, quantize_int8, require_onnxruntime
 from pwoc3d_keras.export.serving import require_pwoc3d
 from pwoc3d_keras.export.tensorflow_process import export_in_tensorflow
 from pwoc3d_keras.export.writers import FORMATS, GRAPH_FORMATS, write_export
@@ -16,7 +18,7 @@ from pwoc3d_keras.models import load_pwoc3d
 from pwoc3d_keras.models.loading import with_dtype_policy
 
 
-def _check_request(output, format, dtype_policy):
+def _check_request(output, format, dtype_policy, quantize):
     if format not in FORMATS:
         raise PWOC3DError(f"format must be one of {FORMATS}, got {format!r}")
     if format == "keras" and not output.endswith(".keras"):
@@ -25,10 +27,17 @@ def _check_request(output, format, dtype_policy):
         raise PWOC3DError(f"ONNX export computes in float32 or float16 (policies {', '.join(ONNX_POLICIES)}), not "
                           f"{dtype_policy!r}: ONNX's Conv takes no bfloat16 tensors and onnxruntime rejects such "
                           "a graph; export a SavedModel for bfloat16")
+    if quantize is not None:
+        if quantize not in QUANTIZATIONS:
+            raise PWOC3DError(f"quantize must be one of {QUANTIZATIONS} or None, got {quantize!r}")
+        if format != "onnx" or dtype_policy != "float32":
+            raise PWOC3DError(f"{quantize} quantization is for ONNX exports from float32 "
+                              f"(--format onnx --precision float32), not {format} in {dtype_policy}")
+        require_onnxruntime()
 
 
 def export_pwoc3d(source, output, format="saved_model", overwrite=False,
-                  opset=None, verbose=True, dtype_policy="float32"):
+                  opset=None, verbose=True, dtype_policy="float32", quantize=None):
     """Export PWOC-3D as a SavedModel folder, an ONNX file or a `.keras` file.
 
     Args:
@@ -43,6 +52,9 @@ def export_pwoc3d(source, output, format="saved_model", overwrite=False,
         dtype_policy: the policy the exported graph computes in, "float32",
             "mixed_bfloat16" or "mixed_float16" (ONNX: not "mixed_bfloat16");
             its inputs and outputs are float32 under every policy.
+        quantize: None, or "int8" for an ONNX file whose convolutions compute
+            in int8, calibrated on synthetic scenes (`export.quantization`;
+            needs onnxruntime and the float32 policy).
 
     The SavedModel and ONNX graphs are traced with the TensorFlow backend;
     under JAX or PyTorch that happens in a child TensorFlow process (see the
@@ -52,7 +64,7 @@ def export_pwoc3d(source, output, format="saved_model", overwrite=False,
     folder; nothing is written in those cases.
     """
     output = os.fspath(output)
-    _check_request(output, format, dtype_policy)
+    _check_request(output, format, dtype_policy, quantize)
     check_output(output, overwrite, folder=format == "saved_model")
     check_output_folder(os.path.dirname(os.path.abspath(output)), "the folder of the output")
     progress = keras.utils.Progbar(2, verbose=int(verbose), unit_name="step")
@@ -68,6 +80,13 @@ def export_pwoc3d(source, output, format="saved_model", overwrite=False,
     with folder_lock(os.path.dirname(os.path.abspath(output)), "pwoc3d export -o"):
         check_output(output, overwrite, folder=format == "saved_model")
         with atomic(output) as tmp:
-            write(model, tmp, format, DEFAULT_OPSET if opset is None else opset)
+            opset = DEFAULT_OPSET if opset is None else opset
+            if quantize is None:
+                write(model, tmp, format, opset)
+            else:
+                with tempfile.TemporaryDirectory(prefix="pwoc3d-int8-") as folder:
+                    float_path = os.path.join(folder, "float32.onnx")
+                    write(model, float_path, format, opset)
+                    quantize_int8(float_path, tmp)
     progress.update(2)
     return output

@@ -6,7 +6,6 @@ import onnxruntime
 import pytest
 
 from pwoc3d_keras.contract import IMAGE_KEYS
-from pwoc3d_keras.export import export_pwoc3d
 from export_checks import assert_close, random_images
 
 pytestmark = pytest.mark.large
@@ -15,10 +14,8 @@ CASES = [(1, 64, 128), (2, 128, 192), (1, 200, 333)]
 
 
 @pytest.fixture(scope="module")
-def session(checkpoint, tmp_path_factory):
-    path = tmp_path_factory.mktemp("onnx") / "pwoc3d.onnx"
-    export_pwoc3d(checkpoint, path, format="onnx", verbose=False)
-    return onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+def session(onnx_file):
+    return onnxruntime.InferenceSession(str(onnx_file), providers=["CPUExecutionProvider"])
 
 
 @pytest.fixture(scope="module")
