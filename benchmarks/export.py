@@ -1,24 +1,31 @@
 """Seconds per 375x1242 frame of PWOC-3D in Keras (each backend), as a SavedModel and in onnxruntime.
 
-Batch 1, float32, median of --runs frames after one warm-up frame. Every
+Batch 1, float32 (and the int8 ONNX export, `--quantize int8`), median of
+--runs frames after one warm-up frame in each of --rounds rounds. Every
 measurement runs in its own process (Keras fixes its backend at import; the
-SavedModel is loaded with TensorFlow alone, the ONNX file with onnxruntime
-alone), one after the other, and all figures are printed in one table.
-Keras runs as each backend compiles it: a `tf.function` for TensorFlow,
-`jax.jit` of the stateless call for JAX, eager `inference_mode` for PyTorch.
+SavedModel is loaded with TensorFlow alone, the ONNX files with onnxruntime
+alone), the rows one after the other and the rounds interleaved (every row
+once, then every row again), so that a slow spell of the machine hits all
+rows alike. Keras runs as each backend compiles it: a `tf.function` for
+TensorFlow, `jax.jit` of the stateless call for JAX, eager `inference_mode`
+for PyTorch. The first line names the machine.
 
-Usage: python benchmarks/export.py [--runs 5] [--weights CHECKPOINT_OR_FILE]
+Usage: python benchmarks/export.py [--runs 5] [--rounds 2] [--weights CHECKPOINT_OR_FILE]
 The weights default to a randomly initialised full model; the frame is a
-quadruple rendered by the built-in synthetic scenes.
+quadruple rendered by the built-in synthetic scenes. benchmarks/int8_accuracy.py
+gives the int8 export's accuracy.
 """
 
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
+
+from machine import describe
 
 IMAGE_NAMES = ("left_t0", "right_t0", "left_t1", "right_t1")
 HEIGHT, WIDTH = 375, 1242
@@ -92,7 +99,7 @@ def _measure(kind, target, runs):
         start = time.perf_counter()
         forward(images)
         times.append(time.perf_counter() - start)
-    print(json.dumps({"first_s": first, "median_s": float(np.median(times)), "min_s": float(np.min(times))}))
+    print(json.dumps({"first_s": first, "times_s": times}))
 
 
 def _child(kind, target, runs, backend="tensorflow"):
@@ -105,15 +112,18 @@ def _child(kind, target, runs, backend="tensorflow"):
 
 
 def _export(weights, folder):
-    """Export the SavedModel and the ONNX file; returns their paths and export seconds."""
+    """Export the SavedModel and the float32 and int8 ONNX files; returns their paths and export seconds."""
     os.environ["KERAS_BACKEND"] = "tensorflow"
     from pwoc3d_keras.export import export_pwoc3d
 
     paths, seconds = {}, {}
-    for format, name in (("saved_model", "saved_model"), ("onnx", "pwoc3d.onnx")):
+    for key, format, quantize, name in (("saved_model", "saved_model", None, "saved_model"),
+                                        ("onnx", "onnx", None, "pwoc3d.onnx"),
+                                        ("onnx int8", "onnx", "int8", "pwoc3d-int8.onnx")):
         start = time.perf_counter()
-        paths[format] = export_pwoc3d(weights, os.path.join(folder, name), format=format, verbose=False)
-        seconds[format] = time.perf_counter() - start
+        paths[key] = export_pwoc3d(weights, os.path.join(folder, name), format=format, quantize=quantize,
+                                   verbose=False)
+        seconds[key] = time.perf_counter() - start
     return paths, seconds
 
 
@@ -128,7 +138,8 @@ def _default_weights(folder):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--runs", type=int, default=5, help="timed frames per row after one warm-up (default 5)")
+    parser.add_argument("--runs", type=int, default=5, help="timed frames per row and round after one warm-up (default 5)")
+    parser.add_argument("--rounds", type=int, default=2, help="times every row runs, interleaved (default 2)")
     parser.add_argument("--weights", default=None,
                         help="anything load_pwoc3d reads (default: random init)")
     parser.add_argument("--measure", nargs=2, metavar=("KIND", "TARGET"), help=argparse.SUPPRESS)
@@ -142,16 +153,29 @@ def main():
         rows = [(f"keras ({b})", "keras", weights, b, None) for b in ("tensorflow", "jax", "torch")]
         rows += [("saved_model (tf.saved_model.load)", "saved_model", paths["saved_model"], "tensorflow",
                   export_s["saved_model"]),
-                 ("onnxruntime (CPU)", "onnx", paths["onnx"], "tensorflow", export_s["onnx"])]
-        print(f"PWOC-3D, {HEIGHT}x{WIDTH} frame, batch 1, float32, median of {args.runs} runs; weights {weights}")
-        print(f"{'runtime':<36}{'median s':>10}{'min s':>8}{'first s':>9}{'export s':>10}")
-        for label, kind, target, backend, exported in rows:
-            result, error = _child(kind, target, args.runs, backend)
-            if error:
-                print(f"{label:<36}failed: {error}")
+                 ("onnxruntime (CPU)", "onnx", paths["onnx"], "tensorflow", export_s["onnx"]),
+                 ("onnxruntime int8 (CPU)", "onnx", paths["onnx int8"], "tensorflow", export_s["onnx int8"])]
+        times = {label: [] for label, *_ in rows}
+        first, errors = {}, {}
+        for _ in range(args.rounds):
+            for label, kind, target, backend, _ in rows:
+                result, error = _child(kind, target, args.runs, backend)
+                if error:
+                    errors[label] = error
+                    continue
+                times[label] += result["times_s"]
+                first.setdefault(label, result["first_s"])
+        print(f"machine: {describe()}")
+        print(f"PWOC-3D, {HEIGHT}x{WIDTH} frame, batch 1, median of {args.rounds} x {args.runs} frames; "
+              f"weights {weights}")
+        print(f"{'runtime':<36}{'median s':>10}{'min s':>8}{'max s':>8}{'first s':>9}{'export s':>10}")
+        for label, _, _, _, exported in rows:
+            if label in errors:
+                print(f"{label:<36}failed: {errors[label]}")
                 continue
             export = f"{exported:>10.1f}" if exported is not None else f"{'-':>10}"
-            print(f"{label:<36}{result['median_s']:>10.3f}{result['min_s']:>8.3f}{result['first_s']:>9.1f}{export}")
+            print(f"{label:<36}{statistics.median(times[label]):>10.3f}{min(times[label]):>8.3f}"
+                  f"{max(times[label]):>8.3f}{first[label]:>9.1f}{export}")
 
 
 if __name__ == "__main__":

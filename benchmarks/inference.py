@@ -10,12 +10,15 @@ which bounds what the convolutions can reach. The precisions' repetitions are
 interleaved (float32, bfloat16, float32, ...) so that other load on the machine
 hits them alike; compare precisions within one backend's rows only.
 
-Then, per backend and precision, the share of an eager forward pass spent in
-each kind of layer: the convolutions, and the parts that are float32 under
+Then, per backend and precision, the itemised time of an eager forward pass
+(PyTorch under `inference_mode`, as timed): the seconds per frame in the
+convolutions of each block (feature pyramid, scene-flow estimators,
+occlusion estimators, context network), in the parts that are float32 under
 every policy (warps, cost volumes, occlusion masking, the pre/postprocessing
-resizes) and the concatenations. Each layer's `__call__` is timed, so a
-layer's time includes the casts Keras inserts at its inputs. Eager timings
-are slower than compiled ones; the shares say where the time goes.
+resizes), in the concatenations and in the rest, with each row's share.
+Each layer's `__call__` is timed, so a layer's time includes the casts Keras
+inserts at its inputs. Eager timings are slower than compiled ones (no
+fusion, and a dispatch per operation); the shares say where the time goes.
 
 The model's GFLOP count is read off the TensorFlow graph of one frame: two
 FLOPs per multiply-add of every convolution and transposed convolution
@@ -42,8 +45,11 @@ import time
 from machine import describe
 
 HEIGHT, WIDTH = 375, 1242
-# Layer classes timed in the profile, by the row they are reported in.
-PROFILE_ROWS = ("convolutions", "warps", "cost volumes", "occlusion masking", "resizes", "concatenations")
+# The rows of the profile: convolutions by the block (sub-network) they are in, then the other layers timed.
+CONVOLUTION_BLOCKS = {"feature_pyramid_network": "conv: pyramid", "scene_flow_estimator": "conv: scene flow",
+                      "occlusion_estimator": "conv: occlusion", "context_network": "conv: context"}
+PROFILE_ROWS = (*CONVOLUTION_BLOCKS.values(), "warps", "cost volumes", "occlusion masking", "resizes",
+                "concatenations")
 
 
 def _images():
@@ -117,20 +123,30 @@ def _forward(model, backend):
     return run
 
 
-def _profile_classes():
+def _profile_rows(model):
+    """{layer class: row} of the layers timed, and {id(convolution): row} of its convolutions."""
     import keras
 
     from pwoc3d_keras.layers import CostVolume, OcclusionMask, Postprocessing, Preprocessing, SceneFlowWarp
 
-    return {
-        keras.layers.Conv2D: "convolutions", keras.layers.Conv2DTranspose: "convolutions",
+    classes = {
+        keras.layers.Conv2D: None, keras.layers.Conv2DTranspose: None,
         SceneFlowWarp: "warps", CostVolume: "cost volumes", OcclusionMask: "occlusion masking",
         Preprocessing: "resizes", Postprocessing: "resizes", keras.layers.Concatenate: "concatenations",
     }
+    blocks = {}
+    for block in model.layers:
+        row = next((row for prefix, row in CONVOLUTION_BLOCKS.items() if block.name.startswith(prefix)), None)
+        for layer in getattr(block, "layers", []) if row else []:
+            if isinstance(layer, (keras.layers.Conv2D, keras.layers.Conv2DTranspose)):
+                blocks[id(layer)] = row
+    return classes, blocks
 
 
-def _profile(model, images, runs):
-    """Seconds per eager forward pass and {row: share of it} for `PROFILE_ROWS`."""
+def _profile(model, images, runs, backend):
+    """Seconds per eager forward pass and {row: seconds per pass} for `PROFILE_ROWS`."""
+    import contextlib
+
     import keras
 
     def finish(outputs):
@@ -139,29 +155,36 @@ def _profile(model, images, runs):
                 x.block_until_ready()
         return outputs
 
+    no_autograd = contextlib.nullcontext()
+    if backend == "torch":
+        import torch
+
+        no_autograd = torch.inference_mode()
+    classes, blocks = _profile_rows(model)
     spent = collections.Counter()
     originals = {}
-    for cls, row in _profile_classes().items():
+    for cls, row in classes.items():
         originals[cls] = cls.__call__
 
         def timed(self, *args, _call=originals[cls], _row=row, **kwargs):
             start = time.perf_counter()
             outputs = finish(_call(self, *args, **kwargs))
-            spent[_row] += time.perf_counter() - start
+            spent[_row or blocks[id(self)]] += time.perf_counter() - start
             return outputs
 
         cls.__call__ = timed
     try:
-        finish(model(images, training=False))
-        spent.clear()
-        start = time.perf_counter()
-        for _ in range(runs):
+        with no_autograd:
             finish(model(images, training=False))
-        total = (time.perf_counter() - start) / runs
+            spent.clear()
+            start = time.perf_counter()
+            for _ in range(runs):
+                finish(model(images, training=False))
+            total = (time.perf_counter() - start) / runs
     finally:
         for cls, call in originals.items():
             cls.__call__ = call
-    return total, {row: spent[row] / runs / total for row in PROFILE_ROWS}
+    return total, {row: spent[row] / runs for row in PROFILE_ROWS}
 
 
 def _measure(args):
@@ -191,8 +214,8 @@ def _measure(args):
             "matmul_gflops": _matmul_gflops(precision),
         }
         if args.profile_runs:
-            eager_s, shares = _profile(models[precision], images, args.profile_runs)
-            results[precision].update(eager_s=eager_s, shares=shares)
+            eager_s, seconds = _profile(models[precision], images, args.profile_runs, backend)
+            results[precision].update(eager_s=eager_s, seconds=seconds)
     print(json.dumps({"backend": backend, "results": results}))
 
 
@@ -256,17 +279,14 @@ def main():
         for precision, r in measured.items():
             print(f"{label:<18}{precision:<11}{r['median_s']:>10.3f}{r['first_s']:>9.1f}"
                   f"{gflops / r['median_s']:>9.0f}{r['matmul_gflops']:>16.0f}", flush=True)
-            if "shares" in r:
+            if "seconds" in r:
                 profiles.append((label, precision, r))
-    if profiles:
-        print("\nshare of an eager forward pass per kind of layer (casts at a layer's inputs count to it)")
-        print(f"{'backend':<18}{'precision':<11}{'eager s':>8}" + "".join(f"{row:>19}" for row in PROFILE_ROWS)
-              + f"{'rest':>7}")
-        for label, precision, r in profiles:
-            shares = r["shares"]
-            rest = 1.0 - sum(shares.values())
-            print(f"{label:<18}{precision:<11}{r['eager_s']:>8.2f}"
-                  + "".join(f"{100 * shares[row]:>18.1f}%" for row in PROFILE_ROWS) + f"{100 * rest:>6.1f}%")
+    for label, precision, r in profiles:
+        print(f"\n{label}, {precision}: an eager forward pass, {r['eager_s']:.3f} s "
+              "(casts at a layer's inputs count to it)")
+        rest = r["eager_s"] - sum(r["seconds"].values())
+        for row, seconds in [*r["seconds"].items(), ("rest", rest)]:
+            print(f"  {row:<20}{seconds:>8.3f} s{100 * seconds / r['eager_s']:>7.1f} %")
 
 
 if __name__ == "__main__":
