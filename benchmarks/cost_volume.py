@@ -14,7 +14,6 @@ own process; the first line names the machine.
 """
 
 import argparse
-import itertools
 import json
 import math
 import os
@@ -32,18 +31,9 @@ def _product_and_sum(features, warped, offsets):
     """`correlation` with the channel sum as a product and a sum."""
     from keras import ops
 
-    dys, dxs = [dy for dy, _ in offsets], [dx for _, dx in offsets]
-    top, bottom = max(0, -min(dys)), max(0, max(dys))
-    left, right = max(0, -min(dxs)), max(0, max(dxs))
-    padded = ops.pad(warped, ((0, 0), (top, bottom), (left, right), (0, 0)))
-    height, width = features.shape[1], features.shape[2]
-    columns = ops.arange(width)[:, None]
-    costs = []
-    for dy, run in itertools.groupby(offsets, key=lambda offset: offset[0]):
-        rows = padded[:, top + dy: top + dy + height]
-        shifts = ops.convert_to_tensor([left + dx for _, dx in run])
-        shifted = ops.take(rows, columns + shifts[None, :], axis=2)
-        costs.append(ops.sum(features[:, :, :, None, :] * shifted, axis=-1))
+    from pwoc3d_keras.layers.cost_volume import shifted_groups
+
+    costs = [ops.sum(features[:, :, :, None, :] * shifted, axis=-1) for shifted in shifted_groups(warped, offsets)]
     return ops.concatenate(costs, axis=-1) / math.sqrt(features.shape[-1])
 
 

@@ -41,15 +41,15 @@ def correlation(features, warped, offsets):
     convolution (`authors_cost_volume_factor`) and the authors' weights give
     their numbers exactly.
 
-    Consecutive offsets with the same row shift `dy` are taken together: one
-    slice of the padded rows, then one `take` gathers all their column
-    shifts, so a 2D volume is 9 such steps rather than 81 slices. That keeps
-    the graph small, which is most of the compile time of the whole network
-    on TensorFlow and JAX. The sum over channels is an `einsum`, a batched
-    matrix product (one (1, C) x (C, shifts) per pixel): written as a product
-    and a sum, XLA fuses the gather into the reduction, and a 375x1242 frame
-    took 2.8 s under `jax.jit` instead of 1.1 s (`benchmarks/cost_volume.py`
-    times the two forms).
+    Consecutive offsets with the same row shift `dy` are taken together
+    (`shifted_groups`): one slice of the padded rows, then one `take` gathers
+    all their column shifts, so a 2D volume is 9 such steps rather than 81
+    slices. That keeps the graph small, which is most of the compile time of
+    the whole network on TensorFlow and JAX. The sum over channels is an
+    `einsum`, a batched matrix product (one (1, C) x (C, shifts) per pixel):
+    written as a product and a sum, XLA fuses the gather into the reduction,
+    and a 375x1242 frame took 2.8 s under `jax.jit` instead of 1.1 s
+    (`benchmarks/cost_volume.py` times the two forms).
 
     Args:
         features, warped: (batch, height, width, channels).
@@ -58,22 +58,30 @@ def correlation(features, warped, offsets):
     Returns:
         (batch, height, width, K).
     """
+    costs = [ops.einsum("bhwc,bhwkc->bhwk", features, shifted) for shifted in shifted_groups(warped, offsets)]
+    return ops.concatenate(costs, axis=-1) / math.sqrt(features.shape[-1])
+
+
+def shifted_groups(warped, offsets):
+    """The shifted copies of `warped` that `correlation` compares with, one tensor per row shift.
+
+    For each run of consecutive offsets with the same `dy` (in order), a
+    (batch, height, width, shifts, channels) tensor holding
+    `warped[b, y + dy, x + dx, c]` for the run's `dx`, zero outside the map:
+    one slice of the padded rows, then one `take` of all the column shifts.
+    """
     dys = [dy for dy, _ in offsets]
     dxs = [dx for _, dx in offsets]
     top, bottom = max(0, -min(dys)), max(0, max(dys))
     left, right = max(0, -min(dxs)), max(0, max(dxs))
     padded = ops.pad(warped, ((0, 0), (top, bottom), (left, right), (0, 0)))
-    shape = ops.shape(features)
+    shape = ops.shape(warped)
     height, width = shape[1], shape[2]
     columns = ops.arange(width)[:, None]
-    costs = []
     for dy, run in itertools.groupby(offsets, key=lambda offset: offset[0]):
         rows = padded[:, top + dy : top + dy + height]
         shifts = ops.convert_to_tensor([left + dx for _, dx in run])
-        # (batch, height, width, shifts, channels): rows[b, y, x + shift, c].
-        shifted = ops.take(rows, columns + shifts[None, :], axis=2)
-        costs.append(ops.einsum("bhwc,bhwkc->bhwk", features, shifted))
-    return ops.concatenate(costs, axis=-1) / math.sqrt(features.shape[-1])
+        yield ops.take(rows, columns + shifts[None, :], axis=2)
 
 
 def authors_cost_volume_factor(channels, offsets):
