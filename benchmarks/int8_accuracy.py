@@ -83,21 +83,11 @@ def _trained_model(weights, folder):
                        OUTLIER_BOUND_POINTS, " points") and met
 
 
-def _outliers(estimate, truth):
-    """Share (%) of pixels that are a KITTI outlier (> 3 px and > 5 %) in d0, the flow or d1."""
-    def wrong(error, magnitude):
-        return (error > 3.0) & (error > 0.05 * magnitude)
-
-    flow_error = np.linalg.norm(estimate[..., :2] - truth[..., :2], axis=-1)
-    outlier = wrong(flow_error, np.linalg.norm(truth[..., :2], axis=-1))
-    for channel in (2, 3):
-        outlier |= wrong(np.abs(estimate[..., channel] - truth[..., channel]), np.abs(truth[..., channel]))
-    return 100 * float(outlier.mean())
-
-
 def _recipe_fixture(folder):
     sys.path.insert(0, str(TESTS / "models"))
     from recipe import SCENES, reference_outputs, relative_error, scene_images, write_recipe_checkpoint
+
+    from pwoc3d_keras.evaluation.scene_flow import SceneFlowEvaluator
 
     checkpoint = write_recipe_checkpoint(os.path.join(folder, "pwoc3d-occ"), "occ")
     sessions = {precision: _session(path) for precision, path in _exports(checkpoint, folder, "recipe").items()}
@@ -112,8 +102,10 @@ def _recipe_fixture(folder):
         magnitude = float(np.linalg.norm(truth, axis=-1).mean())
         for precision, run in sessions.items():
             estimate = run(images)[0]
-            epe = float(np.linalg.norm(estimate - truth, axis=-1).mean())
-            outliers = _outliers(estimate, truth)
+            evaluator = SceneFlowEvaluator()
+            evaluator.update(truth, np.ones_like(truth), estimate)
+            results = evaluator.results()
+            epe, outliers = results["epe_sf"], results["outliers_sf"]
             print(f"{scene:<14}{precision:<10}{relative_error(estimate, truth):>15.2e}{epe:>11.4f}{magnitude:>13.3f}"
                   f"{np.abs(estimate - truth).max():>8.3f}{outliers:>11.3f}")
             if precision == "int8":
