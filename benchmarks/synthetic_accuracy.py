@@ -2,7 +2,7 @@
 
 For each variant and each budget of M minutes, trains PWOC-3D from scratch
 with the "synthetic" recipe through `pwoc3d_keras.training.trainer.train`
-(the recipe stretched to M minutes, `TrainingRecipe.for_minutes`; the full
+(the recipe following a budget of M minutes, `budget_schedule.py`; the full
 variant with the recipe's staged start), then scores the held-out synthetic
 scenes (the fixed validation split) next to OpenCV SGBM + DIS and zero motion.
 Prints each run's table, then a summary (steps, SF %, EPE SF, D1-fg %, the

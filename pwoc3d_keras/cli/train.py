@@ -46,7 +46,8 @@ def add_parser(subparsers):
                              "recipe's choice; synthetic stages, the authors' recipes do not)")
     parser.add_argument("--time-budget", type=non_negative, metavar="MINUTES",
                         help="stop after this many minutes (default: the recipe's; 0 for none); the synthetic "
-                             "recipe stretches its schedule to the budget unless --epochs is given")
+                             "recipe follows the budget unless --epochs is given: its learning rate and "
+                             "stages go by the share of the budget spent")
     parser.add_argument("--seed", type=int, default=0, help="seed of data order, augmentation, scenes (default 0)")
     parser.add_argument("--distribute", default="none", choices=DISTRIBUTIONS,
                         help="train on several devices: 'mirrored' (TensorFlow, the GPUs of this host); "

@@ -30,6 +30,7 @@ from pwoc3d_keras.io.atomic import atomic_copy, atomic_open
 from pwoc3d_keras.io.keras_weights import write_weights
 from pwoc3d_keras.models.loading import unreadable_weights
 from pwoc3d_keras.training import backup
+from pwoc3d_keras.training.budget_schedule import SHARE_LOG
 
 # The name Keras gives the validation SF outlier rate of the scene flow
 # output: "val_" + output key + "_" + metric name.
@@ -40,7 +41,8 @@ TRAINING_LOG = "training_log.csv"
 BACKUP_FOLDER = "backup"
 # What the progress bar shows of the ~20 logged values (and their "val_"
 # twins), under shorter names: the logged ones make a line of over 200 characters.
-PROGRESS_METRICS = {"loss": "loss", f"{PRED_SCENE_FLOW}_epe_sf": "epe_sf", f"{PRED_SCENE_FLOW}_outliers_sf": "sf_%"}
+PROGRESS_METRICS = {"loss": "loss", f"{PRED_SCENE_FLOW}_epe_sf": "epe_sf", f"{PRED_SCENE_FLOW}_outliers_sf": "sf_%",
+                    SHARE_LOG: "budget"}
 _logger = logging.getLogger(__name__)
 
 
@@ -223,7 +225,24 @@ def tensorboard_available():
 
 
 class ProgressBar(keras.callbacks.ProgbarLogger):
-    """Keras' progress bar showing `PROGRESS_METRICS` only, by their short names."""
+    """Keras' progress bar showing `PROGRESS_METRICS` only, by their short names.
+
+    `count_epochs=False` heads each epoch "Epoch N" without a total, for a
+    run that its time budget ends (the bar shows the share spent as "budget").
+    """
+
+    def __init__(self, count_epochs=True):
+        super().__init__()
+        self.count_epochs = count_epochs
+
+    def on_epoch_begin(self, epoch, logs=None):
+        if self.count_epochs:
+            super().on_epoch_begin(epoch, logs)
+            return
+        self._reset_progbar()
+        self._maybe_init_progbar()
+        if self.verbose:
+            print(f"Epoch {epoch + 1}", flush=True)
 
     @staticmethod
     def _shown(logs):

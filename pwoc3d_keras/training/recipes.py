@@ -8,6 +8,7 @@ them, and become steps once the number of steps per epoch is known.
 """
 
 import dataclasses
+import math
 
 from pwoc3d_keras.constants import MEAN_PIXELS, TRAINING_DATASETS
 from pwoc3d_keras.errors import PWOC3DError
@@ -56,12 +57,15 @@ class TrainingRecipe:
             training scenes as (name, value) pairs; the held-out split keeps
             the defaults, so every recipe scores the same scenes.
         time_budget_minutes: default wall-clock budget, or None for the full recipe.
-            A recipe with one is sized to it: `for_minutes` stretches its epochs
-            to another budget.
+            A run of a recipe with one follows its budget (`trainer.train`): the
+            rate and the stages are functions of the share of the budget spent
+            (`rate_at`, `stage_one_time_share`), so that any budget, and a slow
+            hour, ends at the final rate.
         staged: train the "full" variant with a staged start (`trainer.train`) by default.
         stage_one_epochs: epochs of a staged start's first ("fpn") stage; None for half.
         stage_one_time_share: with a time budget, the share of it after which the
-            first stage ends even if its epochs are not done; None for no limit.
+            first stage ends (when the run follows its budget, exactly then;
+            otherwise even if its epochs are not done); None for no limit.
         intra_op_threads: TensorFlow only: the threads one CPU operation may use
             (`threads.set_intra_op_threads`, applied by `trainer.train`), or None
             for TensorFlow's default of every core.
@@ -150,20 +154,6 @@ class TrainingRecipe:
                 f"recipe {self.name!r}: stage_one_epochs must be in [1, {self.epochs}), got {self.stage_one_epochs}"
             )
 
-    def for_minutes(self, minutes):
-        """This recipe stretched to a budget of `minutes`: `with_epochs` in proportion, at least 2.
-
-        Only for recipes sized to a budget (`time_budget_minutes`); the
-        schedule then ends when the budget does at the rate the recipe was
-        sized for, rather than being cut off in its middle.
-        """
-        if self.time_budget_minutes is None:
-            raise PWOC3DError(f"recipe {self.name!r} is not sized to a time budget; it has no for_minutes")
-        if minutes <= 0:
-            raise PWOC3DError(f"a time budget must be > 0 minutes, got {minutes}")
-        epochs = max(2, round(self.epochs * minutes / self.time_budget_minutes))
-        return dataclasses.replace(self.with_epochs(epochs), time_budget_minutes=float(minutes))
-
     def with_epochs(self, epochs):
         """This recipe over `epochs` epochs, its boundary epochs and first stage scaled alike.
 
@@ -176,6 +166,28 @@ class TrainingRecipe:
         if stage_one is not None:
             stage_one = None if epochs < 2 else min(epochs - 1, max(1, round(stage_one * factor)))
         return dataclasses.replace(self, epochs=epochs, boundary_epochs=boundaries, stage_one_epochs=stage_one)
+
+    def rate_at(self, share):
+        """The learning rate after `share` (0 to 1) of the schedule, as a Python float.
+
+        The same curve as `learning_rate_schedule` with the share of all steps
+        (`step / (epochs * steps_per_epoch)`): "warmup_cosine" rises linearly
+        from 0 to the peak over the warm-up epochs' share and follows a half
+        cosine down to the final rate at share 1; "piecewise" changes rate once
+        the share exceeds each boundary epoch's. A run that follows its time
+        budget sets the rate from the share of the budget spent
+        (`budget_schedule.BudgetSchedule`).
+        """
+        share = min(max(float(share), 0.0), 1.0)
+        if self.schedule == "warmup_cosine":
+            peak, final = (float(rate) for rate in self.learning_rates)
+            warmup = self.boundary_epochs[0] / self.epochs
+            if share < warmup:
+                return peak * share / warmup
+            progress = (share - warmup) / (1.0 - warmup)
+            return final + (peak - final) * 0.5 * (1.0 + math.cos(math.pi * progress))
+        passed = sum(share > epoch / self.epochs for epoch in self.boundary_epochs)
+        return float(self.learning_rates[passed])
 
     def learning_rate_schedule(self, steps_per_epoch):
         """The rate as a function of the step.

@@ -38,6 +38,7 @@ from pwoc3d_keras.io.folder_lock import folder_lock
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, load_pwoc3d
 from pwoc3d_keras.models.precision import resolve_policy
 from pwoc3d_keras.training import backup
+from pwoc3d_keras.training.budget_schedule import SHARE_LOG, TICKS, UNBOUNDED_EPOCHS, BudgetSchedule
 from pwoc3d_keras.training.callbacks import BACKUP_FOLDER, ProgressBar, TimeBudget, training_callbacks
 from pwoc3d_keras.training.distribution import Distribution, make_distribution
 from pwoc3d_keras.training.losses import FineTuningLoss, multiscale_loss
@@ -70,15 +71,18 @@ def build_model(variant, mean_pixel, weights=None, dtype_policy=None, width=1.0,
     return model
 
 
-def compile_for_recipe(model, recipe, steps_per_epoch, initial_step=0, jit_compile="auto", run_eagerly=False):
+def compile_for_recipe(model, recipe, steps_per_epoch, initial_step=0, jit_compile="auto", run_eagerly=False,
+                       follow_budget=False):
     """Compile `model` with the recipe's optimizer (Adam or AdamW, its schedule and clipping), loss and metrics.
 
     `initial_step` starts the learning-rate schedule there (the second stage of
-    a staged run). `jit_compile` as `keras.Model.compile`. Under mixed_float16
-    Keras' compile wraps the optimizer in a LossScaleOptimizer (float16
-    gradients underflow without it); bfloat16 has float32's range and needs none.
+    a staged run). With `follow_budget` the optimizer's rate is a plain value
+    that a `BudgetSchedule` sets before every step. `jit_compile` as
+    `keras.Model.compile`. Under mixed_float16 Keras' compile wraps the
+    optimizer in a LossScaleOptimizer (float16 gradients underflow without it);
+    bfloat16 has float32's range and needs none.
     """
-    rate = recipe.learning_rate_schedule(steps_per_epoch)
+    rate = recipe.rate_at(0.0) if follow_budget else recipe.learning_rate_schedule(steps_per_epoch)
     if recipe.optimizer == "adamw":
         optimizer = keras.optimizers.AdamW(rate, weight_decay=recipe.weight_decay, global_clipnorm=recipe.clipnorm)
     else:
@@ -150,7 +154,8 @@ class TrainingRun:
         train_source, val_source: the dataset sequences of `recipe_sources`.
         steps_per_epoch: the recipe's, or one pass over `train_source`.
         seed, verbose, callbacks, jit_compile, run_eagerly: as `train`.
-        budget: the run's `TimeBudget`, or None.
+        budget: the run's `TimeBudget` (a cut-off after a number of epochs), or None.
+        schedule: the run's `BudgetSchedule` when it follows its time budget, or None.
         distribution: the run's `distribution.Distribution`.
     """
 
@@ -161,33 +166,40 @@ class TrainingRun:
     seed: int
     verbose: object
     budget: TimeBudget | None
+    schedule: BudgetSchedule | None
     callbacks: tuple
     jit_compile: object
     run_eagerly: bool
     distribution: object
 
 
-def _fit_stage(model, run, output_dir, epochs, initial_epoch, stage_budget=None):
+def _fit_stage(model, run, output_dir, epochs, initial_epoch, stage_budget=None, stop_share=1.0):
     chief = run.distribution.is_chief
     if chief:
         os.makedirs(output_dir, exist_ok=True)
     train_data, val_data = build_datasets(run.recipe, run.train_source, run.val_source, list(model.output), run.seed,
                                           run.distribution.replicas)
     compile_for_recipe(model, run.recipe, run.steps_per_epoch, initial_epoch * run.steps_per_epoch,
-                       run.jit_compile, run.run_eagerly)
+                       run.jit_compile, run.run_eagerly, follow_budget=run.schedule is not None)
     budget = [b for b in (run.budget, stage_budget) if b is not None]
+    first = []
+    if run.schedule is not None:
+        # First, so that the share it logs reaches the backup and the bar.
+        run.schedule.stop_share = stop_share
+        first = [run.schedule]
+        epochs = UNBOUNDED_EPOCHS
     # Only the chief reports progress: torchrun, like a cluster's log
     # collector, merges every process's output into one stream.
     verbose = run.verbose if chief else 0
     # Keras adds its own bar, of every metric, unless the list holds one.
-    progress = [ProgressBar()] if verbose else []
+    progress = [ProgressBar(count_epochs=run.schedule is None)] if verbose else []
     return model.fit(
         train_data,
         epochs=epochs,
         initial_epoch=initial_epoch,
         steps_per_epoch=run.steps_per_epoch,
         validation_data=val_data,
-        callbacks=training_callbacks(output_dir, is_chief=chief) + budget + progress + list(run.callbacks),
+        callbacks=first + training_callbacks(output_dir, is_chief=chief) + budget + progress + list(run.callbacks),
         verbose=verbose,
         # The dataset shuffles itself; Keras warns that it ignores its own shuffle.
         shuffle=False,
@@ -195,19 +207,18 @@ def _fit_stage(model, run, output_dir, epochs, initial_epoch, stage_budget=None)
 
 
 def _run_recipe(recipe, overrides, variant, staged, weights, time_budget):
-    """(recipe with `overrides` (those not None) applied, whether to stage), checked against the run's options.
+    """(recipe with `overrides` (those not None) applied, whether to stage, whether to follow the budget).
 
-    A recipe sized to a time budget is scaled as a whole: to the epochs given,
-    else to `time_budget`.
+    Checked against the run's options. A recipe sized to a time budget
+    follows `time_budget` when one is given and the epochs are not
+    (`budget_schedule.py`); given epochs, it is scaled to them as a whole.
     """
     overrides = {key: value for key, value in overrides.items() if value is not None}
     if not isinstance(recipe, TrainingRecipe):
         recipe = get_recipe(recipe)
-    if recipe.time_budget_minutes is not None:
-        if "epochs" in overrides:
-            recipe = recipe.with_epochs(overrides.pop("epochs"))
-        elif time_budget is not None:
-            recipe = recipe.for_minutes(time_budget / 60.0)
+    follow_budget = recipe.time_budget_minutes is not None and time_budget is not None and "epochs" not in overrides
+    if recipe.time_budget_minutes is not None and "epochs" in overrides:
+        recipe = recipe.with_epochs(overrides.pop("epochs"))
     recipe = dataclasses.replace(recipe, **overrides)
     if variant not in VARIANTS:
         raise PWOC3DError(f"unknown variant {variant!r}; choose one of {VARIANTS}")
@@ -221,7 +232,7 @@ def _run_recipe(recipe, overrides, variant, staged, weights, time_budget):
         raise PWOC3DError(
             f"recipe {recipe.name!r} fine-tunes the {recipe.pretrained!r} weights; pass them as weights (--weights)"
         )
-    return recipe, staged
+    return recipe, staged, follow_budget
 
 
 def train(
@@ -263,9 +274,12 @@ def train(
             `variant="full"`. None: the recipe's `staged` for the "full" variant.
         time_budget: seconds of wall-clock time after which training stops at
             the end of a step (the epoch still validates and is backed up), or None.
-            A recipe sized to a budget (`time_budget_minutes`) is stretched to it
-            (`TrainingRecipe.for_minutes`) unless `epochs` is given, and to
-            `epochs` if it is (`TrainingRecipe.with_epochs`).
+            A recipe sized to a budget (`time_budget_minutes`) follows it unless
+            `epochs` is given (`budget_schedule.BudgetSchedule`: the rate and the
+            stages by the share of the budget spent, epochs of `steps_per_epoch`
+            until it ends; a resumed run goes on from the share it had reached
+            for the rest of the budget); given `epochs`, the recipe is scaled to
+            them (`TrainingRecipe.with_epochs`) and the budget only cuts it off.
         seed: seed of the shuffle, crops, augmentation and synthetic scenes.
         verbose: as `keras.Model.fit`.
         callbacks: further Keras callbacks, run after the driver's own.
@@ -297,7 +311,7 @@ def train(
     """
     distribution = distribute if isinstance(distribute, Distribution) else make_distribution(distribute)
     overrides = {"epochs": epochs, "steps_per_epoch": steps_per_epoch, "batch_size": batch_size, "loss": loss}
-    recipe, staged = _run_recipe(recipe, overrides, variant, staged, weights, time_budget)
+    recipe, staged, follow_budget = _run_recipe(recipe, overrides, variant, staged, weights, time_budget)
     set_intra_op_threads(recipe.intra_op_threads)
     distribution.check_batch_size(recipe.batch_size)
     check_output_folder(output_dir, "training output")
@@ -309,7 +323,9 @@ def train(
         steps_per_epoch=recipe.steps_per_epoch or max(1, len(train_source) // recipe.batch_size),
         seed=seed,
         verbose=verbose,
-        budget=TimeBudget(time_budget, distribution.any_process) if time_budget is not None else None,
+        budget=TimeBudget(time_budget, distribution.any_process) if time_budget is not None and not follow_budget
+        else None,
+        schedule=_budget_schedule(recipe, time_budget, output_dir, distribution) if follow_budget else None,
         callbacks=tuple(callbacks),
         jit_compile=jit_compile,
         run_eagerly=run_eagerly,
@@ -334,9 +350,26 @@ def _first_backup(folder):
     return next(backup.committed_generations(folder), None)
 
 
+def _budget_schedule(recipe, seconds, output_dir, distribution):
+    """The run's `BudgetSchedule`: a resumed run goes on from the share its newest backup reached.
+
+    It then has the rest of the budget: (1 - share) times `seconds`.
+    """
+    share = 0.0
+    for folder in (output_dir, os.path.join(output_dir, STAGE_ONE_FOLDER)):
+        generation = _first_backup(os.path.join(folder, BACKUP_FOLDER))
+        if generation is not None and not isinstance(generation, Exception) and generation.record.get("log"):
+            share = float(generation.record["log"][-1].get(SHARE_LOG, 0.0))
+            break
+    share = min(share, 1.0 - 1.0 / TICKS)
+    return BudgetSchedule(seconds * (1.0 - share), recipe.rate_at, share, distribution.any_process)
+
+
 def _train_stages(run, output_dir, variant, staged, weights, dtype_policy, width):
     recipe = run.recipe
     first_epoch = (recipe.stage_one_epochs or recipe.epochs // 2) if staged else 0
+    # Following the budget, the first stage ends at its share of it (half without one).
+    stop_share = recipe.stage_one_time_share or 0.5
     # Once the full stage has backed up an epoch, the first stage is over: a
     # rerun, one with more epochs too, resumes the full model from its backup.
     staged = staged and _first_backup(os.path.join(output_dir, BACKUP_FOLDER)) is None
@@ -349,9 +382,11 @@ def _train_stages(run, output_dir, variant, staged, weights, dtype_policy, width
         if run.budget is not None and recipe.stage_one_time_share is not None:
             stage_budget = TimeBudget(run.budget.seconds * recipe.stage_one_time_share, run.distribution.any_process)
         history = _fit_stage(model, run, os.path.join(output_dir, STAGE_ONE_FOLDER), first_epoch, initial_epoch=0,
-                             stage_budget=stage_budget)
-        if run.budget is not None and run.budget.stopped:
+                             stage_budget=stage_budget, stop_share=stop_share)
+        if any(clock is not None and clock.stopped for clock in (run.budget, run.schedule)):
             return model, history
+        if run.schedule is not None:
+            first_epoch = history.epoch[-1] + 1
         full = build_model("full", recipe.mean_pixel, dtype_policy=dtype_policy, width=width, model_class=model_class)
         copy_shared_weights(model, full)
         model = full

@@ -112,7 +112,7 @@ def run_train(distribute, folder):
     recipe = recipes.get_recipe("synthetic", frame_size=(64, 64), synthetic_size=(4, 2), batch_size=2,
                                 steps_per_epoch=2)
     # A budget that never runs out, so that every step asks all processes whether to stop (a collective);
-    # `epochs` keeps the synthetic recipe from stretching its epochs to the budget.
+    # `epochs` counts the run in epochs, where the synthetic recipe would follow the budget.
     train(recipe, os.path.join(folder, "run"), variant="basic", staged=False, epochs=2, verbose=0,
           distribute=distribute, time_budget=3600)
 

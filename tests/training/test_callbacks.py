@@ -230,3 +230,17 @@ def test_the_progress_bar_shows_loss_epe_sf_and_sf_outliers_in_a_short_line(caps
     shown = set(re.findall(r" - ([\w%]+): \d", out))
     assert shown == {"loss", "epe_sf", "sf_%", "val_loss", "val_epe_sf", "val_sf_%"}
     assert max(len(line) for line in re.split(r"[\r\n\b]+", out)) < 200
+
+
+@pytest.mark.multibackend
+def test_a_run_that_its_budget_ends_shows_epochs_without_a_total_and_the_share_spent(capsys):
+    bar = ProgressBar(count_epochs=False)
+    bar.set_params({"verbose": 1, "epochs": 1_000_000, "steps": 2})
+    bar.on_train_begin()
+    bar.on_epoch_begin(4)
+    for step in range(2):
+        bar.on_train_batch_end(step, {"loss": 1.0, "budget_share": 0.25})
+    bar.on_epoch_end(4, {"loss": 1.0, "budget_share": 0.25})
+    out = capsys.readouterr().out
+    assert "Epoch 5\n" in out and "1000000" not in out
+    assert re.search(r" - budget: 0\.25", out)

@@ -102,20 +102,34 @@ def test_bad_optimizer_settings_are_named(overrides, message):
         get_recipe("synthetic", **overrides)
 
 
-def test_the_synthetic_recipe_stretches_to_a_budget():
+@pytest.mark.parametrize(
+    "name, overrides",
+    [
+        ("synthetic", {}),
+        ("flyingthings3d", {}),
+        ("kitti", {}),
+        ("synthetic", {"schedule": "piecewise", "learning_rates": (1e-3,), "boundary_epochs": ()}),
+    ],
+)
+def test_the_rate_by_share_is_the_step_schedule_at_the_share_of_steps(name, overrides):
+    # One curve, two clocks: a run that follows its budget reads the rate off
+    # `rate_at`, one counted in epochs off the Keras schedule.
+    recipe = get_recipe(name, **overrides)
+    steps_per_epoch = 10
+    total = recipe.epochs * steps_per_epoch
+    schedule = recipe.learning_rate_schedule(steps_per_epoch)
+    for step in sorted({0, 1, 5, 9, 10, 11, total // 3, total // 2, total - 1, total}
+                       | {epoch * steps_per_epoch + d for epoch in recipe.boundary_epochs for d in (0, 1)}):
+        expected = _rate(schedule, step) if callable(schedule) else schedule
+        assert recipe.rate_at(step / total) == pytest.approx(expected, rel=1e-5, abs=1e-12), step
+
+
+def test_the_rate_by_share_ends_at_the_final_rate_and_clamps():
     recipe = RECIPES["synthetic"]
-    doubled = recipe.for_minutes(2 * recipe.time_budget_minutes)
-    assert (doubled.epochs, doubled.stage_one_epochs, doubled.boundary_epochs) == (
-        2 * recipe.epochs, 2 * recipe.stage_one_epochs, (2 * recipe.boundary_epochs[0],))
-    assert doubled.time_budget_minutes == 2 * recipe.time_budget_minutes
-    short = recipe.for_minutes(0.1)
-    # Never fewer than two epochs, and the full stage keeps at least one.
-    assert short.epochs == 2 and short.stage_one_epochs == 1 and short.boundary_epochs == (0,)
-    assert recipe.for_minutes(recipe.time_budget_minutes) == recipe
-    with pytest.raises(PWOC3DError, match="not sized to a time budget"):
-        RECIPES["flyingthings3d"].for_minutes(10)
-    with pytest.raises(PWOC3DError, match="must be > 0 minutes"):
-        recipe.for_minutes(0)
+    assert recipe.rate_at(0.0) == 0.0
+    assert recipe.rate_at(recipe.boundary_epochs[0] / recipe.epochs) == pytest.approx(recipe.learning_rates[0])
+    assert recipe.rate_at(1.0) == pytest.approx(recipe.learning_rates[1])
+    assert (recipe.rate_at(-1.0), recipe.rate_at(2.0)) == (recipe.rate_at(0.0), recipe.rate_at(1.0))
 
 
 def test_the_synthetic_recipe_stages_and_leaves_out_the_photometric_augmentation():

@@ -201,19 +201,21 @@ def test_missing_data_root_is_named(tmp_path):
 
 
 @pytest.mark.multibackend
-def test_the_recipe_decides_staging_and_its_length_follows_the_budget():
+def test_the_recipe_decides_staging_and_a_sized_recipe_follows_the_budget_unless_epochs_are_given():
     from pwoc3d_keras.training.trainer import _run_recipe
 
     synthetic = get_recipe("synthetic")
-    assert _run_recipe("synthetic", {}, "full", None, None, None) == (synthetic, True)
+    assert _run_recipe("synthetic", {}, "full", None, None, None) == (synthetic, True, False)
     assert _run_recipe("synthetic", {}, "fpn", None, None, None)[1] is False
     assert _run_recipe("synthetic", {}, "full", False, None, None)[1] is False
-    stretched, _ = _run_recipe("synthetic", {}, "full", None, None, 2 * 60 * synthetic.time_budget_minutes)
-    assert stretched.epochs == 2 * synthetic.epochs
-    fixed, _ = _run_recipe("synthetic", {"epochs": 3}, "full", None, None, 600.0)
+    assert _run_recipe("synthetic", {}, "full", None, None, 1200.0) == (synthetic, True, True)
+    fixed, _, follows = _run_recipe("synthetic", {"epochs": 3}, "full", None, None, 600.0)
     assert fixed == synthetic.with_epochs(3) and (fixed.stage_one_epochs, fixed.boundary_epochs) == (2, (0,))
-    single, staged = _run_recipe("synthetic", {"epochs": 1}, "basic", None, None, None)
+    assert not follows
+    single, staged, _ = _run_recipe("synthetic", {"epochs": 1}, "basic", None, None, None)
     assert (single.epochs, single.stage_one_epochs, staged) == (1, None, False)
+    # The authors' recipes are counted in epochs; a budget only cuts them off.
+    assert _run_recipe("kitti", {}, "full", None, "w.h5", 600.0)[2] is False
 
 
 # Large: two networks compiled twice each; under JAX 80 s for logic that is
@@ -221,8 +223,9 @@ def test_the_recipe_decides_staging_and_its_length_follows_the_budget():
 @pytest.mark.large
 def test_a_staged_run_out_of_its_first_share_still_trains_the_full_model(tmp_path):
     recipe = dataclasses.replace(TINY, epochs=3, stage_one_epochs=2, stage_one_time_share=1e-6, boundary_epochs=(0,))
-    # The recipe's own budget: a sized recipe is stretched to any other.
-    model = train(recipe=recipe, output_dir=str(tmp_path), variant="full", width=SMALL_WIDTH,
+    # Counted in epochs, so that the budget only cuts the run off (one that
+    # follows its budget: test_budget_schedule.py).
+    model = train(recipe=recipe, output_dir=str(tmp_path), variant="full", width=SMALL_WIDTH, epochs=3,
                   time_budget=60.0 * recipe.time_budget_minutes, verbose=0, run_eagerly=FEW_STEPS_EAGERLY,
                   evaluate=False).model
     assert model.pwoc3d_config.variant == "full"
