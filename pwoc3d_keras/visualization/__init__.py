@@ -11,7 +11,7 @@ from pwoc3d_keras.visualization.error_maps import (
 )
 from pwoc3d_keras.visualization.figures import scene_flow_figure, scene_flow_panels
 from pwoc3d_keras.visualization.flow_color import flow_to_color
-from pwoc3d_keras.visualization.occlusion import occlusion_tile, occlusion_to_image
+from pwoc3d_keras.visualization.occlusion import occlusion_tile, occlusion_to_image, stretched_range
 from pwoc3d_keras.visualization.saving import save_visualization
 
 __all__ = [
@@ -27,4 +27,5 @@ __all__ = [
     "save_visualization",
     "scene_flow_figure",
     "scene_flow_panels",
+    "stretched_range",
 ]

@@ -26,7 +26,7 @@ from pwoc3d_keras.visualization.error_maps import (
     outlier_to_color,
 )
 from pwoc3d_keras.visualization.flow_color import flow_to_color, known_flow
-from pwoc3d_keras.visualization.occlusion import OCCLUSION_TITLES, occlusion_to_image
+from pwoc3d_keras.visualization.occlusion import OCCLUSION_TITLES, occlusion_to_image, range_caption, stretched_range
 
 
 class Panel(NamedTuple):
@@ -73,7 +73,9 @@ def scene_flow_panels(images, scene_flow, occlusion=None, ground_truth=None, val
     - `scene_flow`: float `(height, width, 4)` u, v, d0, d1 in pixels.
     - `occlusion`: optional soft visibility `(h, w, 3)` of right t, left t+1,
       right t+1 in [0, 1], at any resolution (the model's comes at level 2);
-      resized bilinearly to `(height, width)`.
+      resized bilinearly to `(height, width)`. Each mask, and their product,
+      is shown on its own range (`occlusion.stretched_range`), printed in
+      its caption: a network's masks often differ by hundredths.
     - `ground_truth`: optional `(height, width, 4)`; `valid` its
       `(height, width, 4)` validity (default: flow known where |u|, |v| <=
       1e9 and finite, disparities where > 0). Error maps are dilated, as in
@@ -137,11 +139,13 @@ def _occlusion_panels(occlusion, shape):
     resized = cv2.resize(occlusion.astype(np.float32), (width, height), interpolation=cv2.INTER_LINEAR)
     # Bilinear weights are convex, but float32 round-off may step just past [0, 1].
     resized = np.clip(resized.astype(np.float64), 0.0, 1.0)
-    panels = {
-        f"occlusion_{name}": Panel(title, occlusion_to_image(resized[..., i]))
-        for i, (name, title) in enumerate(zip(OCCLUSION_VIEWS, OCCLUSION_TITLES))
-    }
-    panels["occlusion_all"] = Panel("visible in all three", occlusion_to_image(np.prod(resized, axis=-1)))
+    masks = {f"occlusion_{name}": (title, resized[..., i])
+             for i, (name, title) in enumerate(zip(OCCLUSION_VIEWS, OCCLUSION_TITLES))}
+    masks["occlusion_all"] = ("visible in all three", np.prod(resized, axis=-1))
+    panels = {}
+    for key, (title, mask) in masks.items():
+        value_range = stretched_range(mask)
+        panels[key] = Panel(range_caption(title, value_range), occlusion_to_image(mask, value_range))
     return panels
 
 

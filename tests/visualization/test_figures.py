@@ -37,10 +37,15 @@ def test_occlusion_is_resized_to_the_input_grid():
     images, scene_flow = _sample()
     occlusion = np.ones((H // 4, W // 4, 3))
     occlusion[..., 2] = 0.0
+    # Right t: visible at 0.90 on the left half and 0.86 on the right, as a
+    # network's masks are: its panel spans black to white over that range.
+    occlusion[:, : W // 8, 0], occlusion[:, W // 8 :, 0] = 0.90, 0.86
     panels = scene_flow_panels(images, scene_flow, occlusion=occlusion)
-    np.testing.assert_array_equal(panels["occlusion_left_t1"].image, occlusion_to_image(np.ones((H, W))))
-    assert not panels["occlusion_right_t1"].image.any()
-    assert not panels["occlusion_all"].image.any()
+    assert panels["occlusion_left_t1"].image.shape == (H, W, 3)
+    right_t = panels["occlusion_right_t0"]
+    assert tuple(right_t.image[H // 2, 1]) == (255, 255, 255) and tuple(right_t.image[H // 2, -2]) == (0, 0, 0)
+    assert right_t.title == "visible in right t, 0.860-0.900"
+    assert panels["occlusion_all"].title == "visible in all three, 0.00-0.00"
 
 
 def test_ground_truth_adds_error_panels_with_validity_from_unknown_markers():
