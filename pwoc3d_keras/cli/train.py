@@ -41,6 +41,10 @@ def add_parser(subparsers):
     parser.add_argument("--loss", choices=LOSSES,
                         help="loss: the authors' or the paper's multi-scale weights, or the fine-tuning loss "
                              "(default: the recipe's)")
+    parser.add_argument("--occlusion-loss", type=non_negative, metavar="WEIGHT",
+                        help="also train the occlusion masks on the true ones with this weight (binary "
+                             "cross-entropy at level 2; synthetic scenes only). A departure from the paper, "
+                             "whose masks learn without occlusion labels (default: 0, none)")
     parser.add_argument("--staged", action=argparse.BooleanOptionalAction, default=None,
                         help="train the full variant without occlusion first, then with it (default: the "
                              "recipe's choice; synthetic stages, the authors' recipes do not)")
@@ -76,7 +80,7 @@ def run(args):
     report = train(
         recipe=recipe.name, output_dir=args.output or os.path.join("runs", recipe.name), data_root=args.data_root,
         variant=args.variant, weights=args.weights, epochs=args.epochs, steps_per_epoch=args.steps_per_epoch,
-        batch_size=args.batch_size, loss=args.loss, staged=args.staged,
+        batch_size=args.batch_size, loss=args.loss, occlusion_loss=args.occlusion_loss, staged=args.staged,
         time_budget=_budget_seconds(args, recipe), seed=args.seed, dtype_policy=dtype_policy(args),
         distribute=distribution,
     )

@@ -1,6 +1,6 @@
-"""Training losses of PWOC-3D: multi-scale pretraining and robust fine-tuning.
+"""Training losses of PWOC-3D: multi-scale pretraining, robust fine-tuning, and optional occlusion supervision.
 
-Both losses read the training target of `contract.py`: `y_true` is a float32
+The scene flow losses read the training target of `contract.py`: `y_true` is a float32
 tensor (batch, height, width, 9) with ground truth u, v, d0, d1 in pixels,
 the validity of each and the foreground, taken apart by `unpack_target`. Each
 returns one value per sample; Keras' default reduction
@@ -22,6 +22,9 @@ MULTISCALE_VARIANTS = {
     "authors": ((1.0, 1.0, 1.0, 2.0, 4.0), "mean"),
     "paper": ((0.005, 0.01, 0.02, 0.08, 0.32), "sum"),
 }
+
+# The input pixels per level-2 pixel, along each axis: what `OcclusionLoss` pools the true masks by.
+OCCLUSION_LEVEL_FACTOR = 4
 
 # Exponent and offset of the authors' robust fine-tuning loss.
 ROBUST_EXPONENT = 0.4
@@ -167,3 +170,37 @@ class FineTuningLoss(keras.losses.Loss):
         absolute = ops.sum(ops.abs(target.scene_flow - prediction), axis=-1) / ESTIMATE_SCALE
         robust = ops.power(absolute + ROBUST_EPSILON, ROBUST_EXPONENT)
         return ops.divide_no_nan(ops.sum(robust * mask, axis=(1, 2)), ops.sum(mask, axis=(1, 2)))
+
+
+@keras.saving.register_keras_serializable(package="pwoc3d")
+class OcclusionLoss(keras.losses.Loss):
+    """Binary cross-entropy of the level-2 occlusion masks against the true visibility, on `PRED_OCCLUSION`.
+
+    A documented departure from the paper, whose masks learn without
+    occlusion labels; for datasets that have them (the synthetic scenes).
+    With M (batch, h, w, 3) the network's soft visibility of right t, left
+    t+1 and right t+1 (1 = visible) and O (batch, H, W, 3) the true one at
+    the input size, V = average_pool(O) over (H / h) x (W / w) blocks (the
+    visible share of each level-2 pixel):
+
+        loss_b = mean over (h, w, 3) of -(V log M + (1 - V) log(1 - M))
+
+    Args:
+        name, reduction, dtype: as `keras.losses.Loss`.
+
+    Returns from `call`: (batch,) per-sample losses.
+    """
+
+    def __init__(self, name="occlusion_loss", reduction="sum_over_batch_size", dtype=None):
+        super().__init__(name=name, reduction=reduction, dtype=dtype)
+
+    def call(self, y_true, y_pred):
+        if y_true.shape[-1] != 3 or y_pred.shape[-1] != 3:
+            raise ValueError(
+                f"{self.name}: y_true and y_pred must be the 3 visibility masks (right t, left t+1, right t+1); "
+                f"got shapes {tuple(y_true.shape)} and {tuple(y_pred.shape)}"
+            )
+        # Level 2 is a quarter of the input size (which is dynamic in a pipeline's graph).
+        visible = ops.average_pool(y_true, OCCLUSION_LEVEL_FACTOR, strides=OCCLUSION_LEVEL_FACTOR, padding="valid")
+        y_pred = ops.cast(y_pred, visible.dtype)
+        return ops.mean(ops.binary_crossentropy(visible, y_pred), axis=(1, 2, 3))

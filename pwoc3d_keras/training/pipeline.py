@@ -7,7 +7,10 @@ feed `model.fit` under the TensorFlow, JAX and PyTorch backends alike.
 
 Model format: inputs are a dict {key: (batch, height, width, 3)} over `IMAGE_KEYS`;
 targets a dict {key: target} over `output_keys`, where `target` is the one
-(batch, height, width, 9) training target of `contract.pack_target`, shared by every key.
+(batch, height, width, 9) training target of `contract.pack_target`, shared by every key
+but the occlusion output's: where the source has true occlusion masks
+(`GT_OCCLUSION`, the synthetic scenes), that output's target is them,
+(batch, height, width, 3), for `losses.OcclusionLoss`.
 A source without ground truth (a test split) yields the inputs dict alone.
 """
 
@@ -17,10 +20,12 @@ import tensorflow as tf
 from pwoc3d_keras.contract import (
     BACKWARD_KEYS,
     GT_OBJECT_MAP,
+    GT_OCCLUSION,
     GT_SCENE_FLOW,
     GT_VALID,
     IMAGE_KEYS,
     MULTISCALE_KEYS,
+    PRED_OCCLUSION,
     PRED_SCENE_FLOW,
     SAMPLE_SHAPES,
     TRAINING_KEYS,
@@ -70,7 +75,10 @@ def _to_model_format(batch, output_keys):
     if GT_SCENE_FLOW not in batch:
         return inputs
     target = pack_target(batch[GT_SCENE_FLOW], batch[GT_VALID], batch.get(GT_OBJECT_MAP))
-    return inputs, {key: target for key in output_keys}
+    targets = {key: target for key in output_keys}
+    if PRED_OCCLUSION in targets and GT_OCCLUSION in batch:
+        targets[PRED_OCCLUSION] = batch[GT_OCCLUSION]
+    return inputs, targets
 
 
 def make_dataset(
@@ -146,7 +154,7 @@ def make_dataset(
             sample = random_crop(sample, crop_size, crop_seed)
         if randomised:
             sample = augment_sample(sample, augment_seed, augment, vertical_probability, temporal_probability)
-        return {key: value for key, value in sample.items() if key in TRAINING_KEYS}
+        return {key: value for key, value in sample.items() if key in TRAINING_KEYS + (GT_OCCLUSION,)}
 
     dataset = elements.map(load_and_prepare, num_parallel_calls=num_parallel_calls, deterministic=True)
     dataset = dataset.batch(batch_size, drop_remainder=repeat if drop_remainder is None else drop_remainder)

@@ -22,6 +22,8 @@ OPTIMIZERS = ("adam", "adamw")
 # "warmup_cosine": from 0 linearly up to learning_rates[0] until the one boundary
 # epoch, then along a half cosine down to learning_rates[1] at the last epoch.
 SCHEDULES = ("piecewise", "warmup_cosine")
+# The training datasets with true occlusion masks (`contract.GT_OCCLUSION`).
+OCCLUSION_DATASETS = ("synthetic",)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,6 +68,10 @@ class TrainingRecipe:
         stage_one_time_share: with a time budget, the share of it after which the
             first stage ends (when the run follows its budget, exactly then;
             otherwise even if its epochs are not done); None for no limit.
+        occlusion_loss_weight: the weight of `losses.OcclusionLoss` on the true
+            occlusion masks, or 0 for none (the paper's label-free masks). Only
+            for datasets that have them (the synthetic scenes), without a
+            temporal flip (which leaves left t's masks unknown).
         intra_op_threads: TensorFlow only: the threads one CPU operation may use
             (`threads.set_intra_op_threads`, applied by `trainer.train`), or None
             for TensorFlow's default of every core.
@@ -101,6 +107,7 @@ class TrainingRecipe:
     stage_one_epochs: int | None = None
     stage_one_time_share: float | None = None
     intra_op_threads: int | None = None
+    occlusion_loss_weight: float = 0.0
 
     def __post_init__(self):
         if self.dataset not in TRAINING_DATASETS:
@@ -148,6 +155,16 @@ class TrainingRecipe:
         if self.intra_op_threads is not None and self.intra_op_threads < 1:
             raise PWOC3DError(
                 f"recipe {self.name!r}: intra_op_threads must be >= 1 or None, got {self.intra_op_threads}"
+            )
+        if self.occlusion_loss_weight < 0:
+            raise PWOC3DError(
+                f"recipe {self.name!r}: occlusion_loss_weight must be >= 0, got {self.occlusion_loss_weight}"
+            )
+        if self.occlusion_loss_weight and (self.dataset not in OCCLUSION_DATASETS or self.temporal_flip):
+            raise PWOC3DError(
+                f"recipe {self.name!r}: an occlusion loss needs true occlusion masks, which only "
+                f"{OCCLUSION_DATASETS} have, and no temporal flip; got dataset {self.dataset!r}"
+                + (" with a temporal flip" if self.temporal_flip else "")
             )
         if self.stage_one_epochs is not None and not 1 <= self.stage_one_epochs < self.epochs:
             raise PWOC3DError(

@@ -24,6 +24,7 @@ FLAGS = {
     "batch_size": "--batch-size",
     "crop_size": "the recipe's crop_size",
     "loss": "--loss",
+    "occlusion_loss": "--occlusion-loss",
     "precision": "--precision",
     "distribute": "--distribute",
     "replicas": "the devices of --distribute",
@@ -40,6 +41,8 @@ def run_settings(recipe, variant, staged, dtype_policy, distribution, width):
         "batch_size": recipe.batch_size,
         "crop_size": list(recipe.crop_size) if recipe.crop_size else None,
         "loss": recipe.loss,
+        # None rather than 0, so that the folders of runs from before the flag resume.
+        "occlusion_loss": recipe.occlusion_loss_weight or None,
         "precision": dtype_policy,
         "distribute": distribution.name,
         "replicas": distribution.replicas,

@@ -3,7 +3,7 @@
 import os
 
 from pwoc3d_keras.constants import DATASETS
-from pwoc3d_keras.contract import BACKWARD_KEYS, SAMPLE_KEYS, TRAINING_KEYS
+from pwoc3d_keras.contract import BACKWARD_KEYS, GT_OCCLUSION, SAMPLE_KEYS, TRAINING_KEYS
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.training.recipes import RECIPES
 
@@ -83,13 +83,15 @@ def recipe_sources(recipe, data_root=None, seed=0):
     """(training sequence, validation sequence) of a `TrainingRecipe`.
 
     Synthetic training scenes render only what a training batch reads
-    (`contract.TRAINING_KEYS`, and the backward keys for a temporal flip); the
-    held-out ones render everything, occlusion masks included, for the scores.
+    (`contract.TRAINING_KEYS`, the backward keys for a temporal flip, the
+    occlusion masks for an occlusion loss); the held-out ones render
+    everything, occlusion masks included, for the scores.
     """
     if recipe.dataset == "synthetic":
         num_train, num_val = recipe.synthetic_size
         height, width = recipe.frame_size
-        keys = TRAINING_KEYS + (BACKWARD_KEYS if recipe.temporal_flip else ())
+        keys = (TRAINING_KEYS + (BACKWARD_KEYS if recipe.temporal_flip else ())
+                + ((GT_OCCLUSION,) if recipe.occlusion_loss_weight else ()))
         train = dataset_split("synthetic", "train", synthetic_shape=(num_train, height, width), seed=seed,
                               scene_options=dict(recipe.synthetic_train_scenes), sample_keys=keys)
         val = dataset_split("synthetic", "val", synthetic_shape=(num_val, height, width))

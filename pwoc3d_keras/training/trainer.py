@@ -31,7 +31,7 @@ import os
 import keras
 
 from pwoc3d_keras.constants import VARIANTS
-from pwoc3d_keras.contract import PRED_SCENE_FLOW
+from pwoc3d_keras.contract import PRED_OCCLUSION, PRED_SCENE_FLOW
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.io.atomic import check_output_folder
 from pwoc3d_keras.io.folder_lock import folder_lock
@@ -41,7 +41,7 @@ from pwoc3d_keras.training import backup
 from pwoc3d_keras.training.budget_schedule import SHARE_LOG, TICKS, UNBOUNDED_EPOCHS, BudgetSchedule
 from pwoc3d_keras.training.callbacks import BACKUP_FOLDER, ProgressBar, TimeBudget, training_callbacks
 from pwoc3d_keras.training.distribution import Distribution, make_distribution
-from pwoc3d_keras.training.losses import FineTuningLoss, multiscale_loss
+from pwoc3d_keras.training.losses import FineTuningLoss, OcclusionLoss, multiscale_loss
 from pwoc3d_keras.training.metrics import scene_flow_metrics
 from pwoc3d_keras.training.pipeline import make_dataset
 from pwoc3d_keras.training.recipes import FINE_TUNING_LOSS, TrainingRecipe, get_recipe
@@ -75,6 +75,9 @@ def compile_for_recipe(model, recipe, steps_per_epoch, initial_step=0, jit_compi
                        follow_budget=False):
     """Compile `model` with the recipe's optimizer (Adam or AdamW, its schedule and clipping), loss and metrics.
 
+    The loss is the recipe's scene flow loss, plus its `OcclusionLoss` on the
+    occlusion output where it has a weight and the model that output.
+
     `initial_step` starts the learning-rate schedule there (the second stage of
     a staged run). With `follow_budget` the optimizer's rate is a plain value
     that a `BudgetSchedule` sets before every step. `jit_compile` as
@@ -88,9 +91,13 @@ def compile_for_recipe(model, recipe, steps_per_epoch, initial_step=0, jit_compi
     else:
         optimizer = keras.optimizers.Adam(rate, global_clipnorm=recipe.clipnorm)
     if recipe.loss == FINE_TUNING_LOSS:
-        losses, loss_weights = {PRED_SCENE_FLOW: FineTuningLoss()}, None
+        losses, loss_weights = {PRED_SCENE_FLOW: FineTuningLoss()}, {PRED_SCENE_FLOW: 1.0}
     else:
         losses, loss_weights = multiscale_loss(recipe.loss, recipe.loss_weights)
+    # The first stage of a staged run has no occlusion output to supervise.
+    if recipe.occlusion_loss_weight and PRED_OCCLUSION in model.output:
+        losses[PRED_OCCLUSION] = OcclusionLoss()
+        loss_weights[PRED_OCCLUSION] = recipe.occlusion_loss_weight
     model.compile(
         optimizer=optimizer,
         loss=losses,
@@ -245,6 +252,7 @@ def train(
     steps_per_epoch=None,
     batch_size=None,
     loss=None,
+    occlusion_loss=None,
     staged=None,
     time_budget=None,
     seed=0,
@@ -269,6 +277,9 @@ def train(
             recipes that fine-tune (`recipe.pretrained`).
         epochs, steps_per_epoch, batch_size, loss: override the recipe's
             (`loss`: "authors", "paper" or "fine_tuning").
+        occlusion_loss: the weight of a loss on the true occlusion masks
+            (`losses.OcclusionLoss`, a departure from the paper's label-free
+            masks; synthetic scenes only), or None for the recipe's (0: none).
         staged: train "fpn" for the first half of the epochs (or the recipe's
             `stage_one_epochs`), then "full" (see the module docstring); needs
             `variant="full"`. None: the recipe's `staged` for the "full" variant.
@@ -310,7 +321,8 @@ def train(
         FileNotFoundError: `data_root` or `weights` is missing.
     """
     distribution = distribute if isinstance(distribute, Distribution) else make_distribution(distribute)
-    overrides = {"epochs": epochs, "steps_per_epoch": steps_per_epoch, "batch_size": batch_size, "loss": loss}
+    overrides = {"epochs": epochs, "steps_per_epoch": steps_per_epoch, "batch_size": batch_size, "loss": loss,
+                 "occlusion_loss_weight": occlusion_loss}
     recipe, staged, follow_budget = _run_recipe(recipe, overrides, variant, staged, weights, time_budget)
     set_intra_op_threads(recipe.intra_op_threads)
     distribution.check_batch_size(recipe.batch_size)

@@ -42,3 +42,5 @@ def test_good_values_parse():
     args = build_parser().parse_args([*TRAIN, "--time-budget", "0", "--epochs", "3", "--batch-size", "2"])
     assert (args.time_budget, args.epochs, args.batch_size) == (0.0, 3, 2)
     assert build_parser().parse_args([*TRAIN, "--time-budget", "2.5"]).time_budget == 2.5
+    assert build_parser().parse_args([*TRAIN, "--occlusion-loss", "0.1"]).occlusion_loss == 0.1
+    assert build_parser().parse_args(TRAIN).occlusion_loss is None

@@ -7,7 +7,7 @@ import pytest
 from keras import ops
 
 from pwoc3d_keras.contract import MULTISCALE_KEYS, PRED_SCENE_FLOW
-from pwoc3d_keras.training.losses import FineTuningLoss, MultiScaleLevelLoss, multiscale_loss
+from pwoc3d_keras.training.losses import FineTuningLoss, MultiScaleLevelLoss, OcclusionLoss, multiscale_loss
 
 pytestmark = pytest.mark.multibackend
 
@@ -238,3 +238,33 @@ def test_multiscale_loss_weights_can_be_replaced():
     assert list(authors.values()) == [1.0, 1.0, 1.0, 2.0, 4.0]
     with pytest.raises(ValueError, match="5 loss weights"):
         multiscale_loss("paper", weights=(1, 2, 3))
+
+
+def _numpy_occlusion_loss(true, masks):
+    """Block means of the true visibility at the masks' size, then the mean binary cross-entropy, per sample."""
+    batch, height, width, _ = masks.shape
+    factor = true.shape[1] // height
+    visible = true.reshape(batch, height, factor, width, factor, 3).mean(axis=(2, 4))
+    masks = np.clip(masks, 1e-7, 1 - 1e-7)
+    return -(visible * np.log(masks) + (1 - visible) * np.log(1 - masks)).mean(axis=(1, 2, 3))
+
+
+@pytest.mark.multibackend
+def test_occlusion_loss_is_the_cross_entropy_against_the_visible_share_of_each_level_2_pixel():
+    rng = np.random.default_rng(0)
+    true = (rng.random((2, 16, 24, 3)) > 0.3).astype(np.float32)
+    masks = rng.uniform(0.05, 0.95, (2, 4, 6, 3)).astype(np.float32)
+    loss = OcclusionLoss(reduction=None)
+    per_sample = ops.convert_to_numpy(loss(ops.convert_to_tensor(true), ops.convert_to_tensor(masks)))
+    np.testing.assert_allclose(per_sample, _numpy_occlusion_loss(true, masks), rtol=1e-5)
+    # Masks equal to the visible share are the minimum: the gradient there is zero.
+    visible = true.reshape(2, 4, 4, 6, 4, 3).mean(axis=(2, 4))
+    perfect = ops.convert_to_numpy(loss(ops.convert_to_tensor(true), ops.convert_to_tensor(np.clip(visible, 0.01, 0.99))))
+    assert (perfect <= per_sample).all()
+
+
+def test_occlusion_loss_names_inputs_that_are_not_three_masks():
+    with pytest.raises(ValueError, match="3 visibility masks"):
+        OcclusionLoss()(np.zeros((1, 8, 8, 9), np.float32), np.zeros((1, 2, 2, 3), np.float32))
+    restored = keras.saving.deserialize_keras_object(keras.saving.serialize_keras_object(OcclusionLoss()))
+    assert isinstance(restored, OcclusionLoss)

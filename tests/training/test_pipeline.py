@@ -77,6 +77,18 @@ def test_foreground_is_zero_without_object_map_and_extra_keys_are_dropped():
     assert set(inputs) == set(IMAGE_KEYS)
 
 
+def test_the_occlusion_output_gets_the_true_masks_where_the_source_has_them():
+    keys = TRAIN_KEYS + ("occlusion",)
+    source = source_of(2, keys)
+    source.samples[1]["occlusion"][:, :3, 1] = 0.0
+    _, targets = next(iter(make_dataset(source, batch_size=2, output_keys=("scene_flow", "occlusion"))))
+    assert targets["scene_flow"].shape == (2, 8, 6, TARGET_CHANNELS)
+    np.testing.assert_array_equal(targets["occlusion"], np.stack([s["occlusion"] for s in source.samples]))
+    # Without true masks the occlusion output keeps the shared target, which no loss reads.
+    _, targets = next(iter(make_dataset(source_of(1, TRAIN_KEYS), output_keys=("scene_flow", "occlusion"))))
+    np.testing.assert_array_equal(targets["occlusion"], targets["scene_flow"])
+
+
 def test_test_split_yields_inputs_only():
     dataset = make_dataset(source_of(2, IMAGE_KEYS), augment=True, vertical_flip=True, temporal_flip=True)
     assert set(dataset.element_spec) == set(IMAGE_KEYS)

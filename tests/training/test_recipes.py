@@ -59,6 +59,9 @@ def test_overrides_replace_fields_and_keep_the_original():
         ("kitti", {"learning_rates": (1e-4,)}, "1 learning rates need 0 boundary epochs"),
         ("kitti", {"batch_size": 0}, "batch_size must be >= 1"),
         ("synthetic", {"intra_op_threads": 0}, "intra_op_threads must be >= 1 or None, got 0"),
+        ("synthetic", {"occlusion_loss_weight": -1.0}, "occlusion_loss_weight must be >= 0"),
+        ("kitti", {"occlusion_loss_weight": 0.1}, "only \\('synthetic',\\) have.*got dataset 'kitti'"),
+        ("synthetic", {"occlusion_loss_weight": 0.1, "temporal_flip": True}, "with a temporal flip"),
     ],
 )
 def test_bad_recipes_are_named(name, overrides, message):

@@ -232,3 +232,18 @@ def test_a_staged_run_out_of_its_first_share_still_trains_the_full_model(tmp_pat
     # The fpn stage stopped after its first epoch's one step; the full stage ran its epoch.
     assert _log_epochs(tmp_path / STAGE_ONE_FOLDER) == [0]
     assert _log_epochs(tmp_path) == [2]
+
+
+@pytest.mark.multibackend
+def test_an_occlusion_loss_trains_the_masks_on_the_true_ones_and_the_fpn_stage_goes_without(tmp_path):
+    recipe = dataclasses.replace(TINY, occlusion_loss_weight=0.5)
+    report = train(recipe=recipe, output_dir=str(tmp_path), variant="full", staged=False, epochs=1, verbose=0,
+                   run_eagerly=FEW_STEPS_EAGERLY, width=SMALL_WIDTH, evaluate=False)
+    logs = report.history.history
+    assert np.isfinite(logs["occlusion_loss"]).all() and logs["occlusion_loss"][0] > 0
+    assert np.isfinite(logs["val_occlusion_loss"]).all()
+    fpn = train(recipe=recipe, output_dir=str(tmp_path / "fpn"), variant="fpn", epochs=1, verbose=0,
+                run_eagerly=FEW_STEPS_EAGERLY, width=SMALL_WIDTH, evaluate=False)
+    assert "occlusion_loss" not in fpn.history.history and np.isfinite(fpn.history.history["loss"]).all()
+    with pytest.raises(PWOC3DError, match="an occlusion loss needs true occlusion masks"):
+        train(recipe="kitti", occlusion_loss=0.1, weights="w.h5", output_dir=str(tmp_path / "kitti"))
