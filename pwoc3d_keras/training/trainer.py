@@ -19,6 +19,11 @@ schedule continuing where the first stage's epochs end. With a time budget and
 the recipe's `stage_one_time_share`, the first stage stops at that share of the
 budget even if its epochs are not done.
 
+A recipe sized to a time budget (the synthetic one) follows it unless epochs
+are given (`budget_schedule.py`): the learning rate is set before every step
+from the share of the budget spent, the first stage ends at its share, and
+epochs of `steps_per_epoch` steps run until the budget is spent.
+
 Several devices or hosts (`distribute`, see `distribution.py`): the models
 and optimizers are built under the distribution's scope, the batch size is
 the global batch, and only the chief process writes to `output_dir`.
