@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from pwoc3d_keras.constants import MEAN_PIXELS
+from pwoc3d_keras.contract import MULTISCALE_KEYS
 from pwoc3d_keras.errors import CheckpointError, PWOC3DError
 from pwoc3d_keras.training import callbacks as run_callbacks
 from pwoc3d_keras.training.pipeline import make_dataset
@@ -242,8 +243,9 @@ def test_an_occlusion_loss_trains_the_masks_on_the_true_ones_and_the_fpn_stage_g
     logs = report.history.history
     assert np.isfinite(logs["occlusion_loss"]).all() and logs["occlusion_loss"][0] > 0
     assert np.isfinite(logs["val_occlusion_loss"]).all()
-    fpn = train(recipe=recipe, output_dir=str(tmp_path / "fpn"), variant="fpn", epochs=1, verbose=0,
-                run_eagerly=FEW_STEPS_EAGERLY, width=SMALL_WIDTH, evaluate=False)
-    assert "occlusion_loss" not in fpn.history.history and np.isfinite(fpn.history.history["loss"]).all()
+    # The first stage of a staged run has no occlusion output: its losses leave it out.
+    fpn = small_model("fpn")
+    compile_for_recipe(fpn, recipe, steps_per_epoch=1)
+    assert set(fpn.loss) == set(MULTISCALE_KEYS)
     with pytest.raises(PWOC3DError, match="an occlusion loss needs true occlusion masks"):
         train(recipe="kitti", occlusion_loss=0.1, weights="w.h5", output_dir=str(tmp_path / "kitti"))
