@@ -277,10 +277,11 @@ RECIPES = {
     # them training; the rest starts up, scores and draws): fresh scenes every
     # step, one scene a step (a step of batch 1 costs 0.55 of one of batch 2
     # here, and in the same minutes twice the steps learned more than half
-    # as many of batch 2), the staged start (fpn for 11 of the 13 epochs but
-    # at most 75 % of the budget, so that the full stage always runs), AdamW
-    # with a warm-up and a cosine decay, and clipping (docs/training.md has
-    # the measurements behind each choice). The training scenes hold more
+    # as many of batch 2), the staged start (fpn for the first 75 % of the
+    # budget, so that the full stage always runs), AdamW with a warm-up and a
+    # cosine decay, both by the share of the budget spent (so that a run ends
+    # at the final rate on any hour), and clipping (docs/training.md has the
+    # measurements behind each choice). The training scenes hold more
     # objects, larger sideways motions and a wider range of texture contrast
     # than the held-out ones: with the held-out options the flow did not
     # start to match within the budget. No photometric augmentation and no
@@ -289,8 +290,9 @@ RECIPES = {
     # mean estimate, where the same run without it learned to match. One
     # thread per TensorFlow operation: at this size an operation is too small
     # to split over the cores, and a step runs a third faster (threads.py).
-    # 13 epochs fill the 8.5 minutes on the slower of our two machines since
-    # the training scenes leave out what training does not read (0.4.1).
+    # With `--epochs`, the run counts 13 epochs of the schedule instead, the
+    # fpn stage 11 of them: what filled the 8.5 minutes on the slower of our
+    # two machines (0.4.1).
     # A peak rate of 7e-4 (0.4.2): at 1e-3 the flow started to match after
     # 700 to 1,100 steps depending on the seed, at 5e-4 after 500 to 700 but
     # the disparity learned more slowly; 7e-4 gets most of both.
