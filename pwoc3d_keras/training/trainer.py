@@ -378,6 +378,7 @@ def _budget_schedule(recipe, seconds, output_dir, distribution):
         if generation is not None and not isinstance(generation, Exception) and generation.record.get("log"):
             share = float(generation.record["log"][-1].get(SHARE_LOG, 0.0))
             break
+    # A finished run's rerun (share 1) trains one last tick rather than none.
     share = min(share, 1.0 - 1.0 / TICKS)
     return BudgetSchedule(seconds * (1.0 - share), recipe.rate_at, share, distribution.any_process)
 
