@@ -52,10 +52,9 @@ RECIPE = get_recipe("synthetic")
 
 @pytest.mark.multibackend
 def test_the_rate_follows_the_share_of_the_budget_from_the_first_step_on(monkeypatch):
-    clock = _Clock(step=1.0)
+    # A 100-second budget; the first step (the compile) takes 10 of them, the others 1.
+    clock = _Clock(step=10.0)
     monkeypatch.setattr(budget_schedule.time, "monotonic", clock)
-    # A 100-second budget; the first step (the compile) takes 10 of them.
-    clock.step = 10.0
     schedule = BudgetSchedule(100.0, RECIPE.rate_at)
 
     class _FastAfterFirst(keras.callbacks.Callback):
