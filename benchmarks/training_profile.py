@@ -107,8 +107,9 @@ def profile(variant, steps, profile_steps):
     spent, rest = collections.Counter(), collections.Counter()
     for row in table:
         milliseconds = row["total_self_time"] / 1e3 / profile_steps
-        spent[row_of(row["operation"], row["type"])] += milliseconds
-        if row_of(row["operation"], row["type"]) == "rest":
+        kind = row_of(row["operation"], row["type"])
+        spent[kind] += milliseconds
+        if kind == "rest":
             rest[row["type"]] += milliseconds
     operations = sum(row["occurrences"] for row in table) / profile_steps
     return statistics.median(seconds), {row: spent[row] for row in ROWS}, operations, rest
