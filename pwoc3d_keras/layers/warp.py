@@ -63,13 +63,37 @@ def bilinear_warp(image, dx, dy):
 WARP_MODES = ("disparity", "flow", "cross")
 
 
+def warp_displacement(estimate, mode, level):
+    """The displacement `(dx, dy)` of one warp mode, in the pixels of pyramid `level`.
+
+    `estimate` (batch, height, width, 4) holds u, v, d0, d1 in
+    (full-resolution pixels) / 20; at level `l` they are scaled by 20 / 2**l
+    (level 0: full resolution). The modes, as `SceneFlowWarp` samples:
+
+        "disparity" (right t):   (-d0,      0)
+        "flow"      (left t+1):  (u,        v)
+        "cross"     (right t+1): (u - d1,   v)
+
+    Returns two (batch, height, width) tensors.
+    """
+    if mode not in WARP_MODES:
+        raise ValueError(f"mode must be one of {WARP_MODES}, got {mode!r}")
+    scale = ESTIMATE_SCALE / 2.0**level
+    u, v, d0, d1 = (estimate[..., i] * scale for i in range(4))
+    if mode == "disparity":
+        return -d0, ops.zeros_like(d0)
+    if mode == "flow":
+        return u, v
+    return u - d1, v
+
+
 @keras.saving.register_keras_serializable(package="pwoc3d")
 class SceneFlowWarp(keras.layers.Layer):
     """Warp one image's features towards left t with a scene-flow estimate.
 
     The estimate `s = (u, v, d0, d1)` is in (full-resolution pixels) / 20;
     at pyramid level `l` it is scaled by `20 / 2**l` to the level's pixels.
-    Each mode samples the features at:
+    Each mode samples the features at (x, y) + `warp_displacement`:
 
         "disparity" (right t,   1D):    (x - d0,      y)
         "flow"      (left t+1,  2D):    (x + u,       y + v)
@@ -92,15 +116,7 @@ class SceneFlowWarp(keras.layers.Layer):
 
     def call(self, inputs):
         features, estimate = inputs
-        scale = ESTIMATE_SCALE / 2.0**self.level
-        u, v, d0, d1 = (estimate[..., i] * scale for i in range(4))
-        if self.mode == "disparity":
-            dx, dy = -d0, ops.zeros_like(d0)
-        elif self.mode == "flow":
-            dx, dy = u, v
-        else:
-            dx, dy = u - d1, v
-        return bilinear_warp(features, dx, dy)
+        return bilinear_warp(features, *warp_displacement(estimate, self.mode, self.level))
 
     def compute_output_shape(self, input_shape):
         return tuple(input_shape[0])
