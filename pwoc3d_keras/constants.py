@@ -26,10 +26,12 @@ KITTI_COMPONENTS = ("D1", "D2", "Fl", "SF")
 OUTLIER_PIXELS = 3.0
 OUTLIER_FRACTION = 0.05
 
-# The datasets a training recipe may read (`training.recipes`), and all that
-# `training.sources.dataset_split` reads: those and Spring, which no recipe trains on.
-TRAINING_DATASETS = ("synthetic", "flyingthings3d", "kitti")
-DATASETS = (*TRAINING_DATASETS, "spring")
+# The datasets with ground truth, which `pwoc3d evaluate` scores; and those a
+# training recipe may read (`training.recipes`): all but Spring, and folders of
+# stereo sequences without ground truth ("sequences", self-supervised training).
+# `training.sources.dataset_split` reads them all.
+DATASETS = ("synthetic", "flyingthings3d", "kitti", "spring")
+TRAINING_DATASETS = ("synthetic", "flyingthings3d", "kitti", "sequences")
 
 # Mean pixels (RGB) of the authors' training sets.
 MEAN_PIXELS = {

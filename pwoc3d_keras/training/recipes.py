@@ -14,9 +14,11 @@ from pwoc3d_keras.constants import MEAN_PIXELS, TRAINING_DATASETS
 from pwoc3d_keras.errors import PWOC3DError
 
 # "authors" and "paper" are the multi-scale variants of `losses.multiscale_loss`;
-# FINE_TUNING_LOSS is `losses.FineTuningLoss` on the scene flow output.
+# FINE_TUNING_LOSS is `losses.FineTuningLoss` on the scene flow output;
+# SELF_SUPERVISED_LOSS is `self_supervised.SelfSupervisedLoss`, which reads the images only.
 FINE_TUNING_LOSS = "fine_tuning"
-LOSSES = ("authors", "paper", FINE_TUNING_LOSS)
+SELF_SUPERVISED_LOSS = "self_supervised"
+LOSSES = ("authors", "paper", FINE_TUNING_LOSS, SELF_SUPERVISED_LOSS)
 OPTIMIZERS = ("adam", "adamw")
 # "piecewise": constant rates changing at the boundary epochs (the authors').
 # "warmup_cosine": from 0 linearly up to learning_rates[0] until the one boundary
@@ -24,6 +26,11 @@ OPTIMIZERS = ("adam", "adamw")
 SCHEDULES = ("piecewise", "warmup_cosine")
 # The training datasets with true occlusion masks (`contract.GT_OCCLUSION`).
 OCCLUSION_DATASETS = ("synthetic",)
+# Where the self-supervised loss's visibility weights come from (`self_supervised.py`):
+# "geometric", the estimate's own z-buffer (`visibility.projected_visibility`, every
+# variant); "network", the full variant's occlusion masks. Here rather than there, so
+# that the command line's parser, which reads the recipes, starts without Keras.
+VISIBILITY_SOURCES = ("geometric", "network")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,6 +79,8 @@ class TrainingRecipe:
             occlusion masks, or 0 for none (the paper's label-free masks). Only
             for datasets that have them (the synthetic scenes), without a
             temporal flip (which leaves left t's masks unknown).
+        visibility: self-supervised loss only: where its visibility weights come
+            from, one of `self_supervised.VISIBILITY_SOURCES`.
         intra_op_threads: TensorFlow only: the threads one CPU operation may use
             (`threads.set_intra_op_threads`, applied by `trainer.train`), or None
             for TensorFlow's default of every core.
@@ -108,6 +117,7 @@ class TrainingRecipe:
     stage_one_time_share: float | None = None
     intra_op_threads: int | None = None
     occlusion_loss_weight: float = 0.0
+    visibility: str = "geometric"
 
     def __post_init__(self):
         if self.dataset not in TRAINING_DATASETS:
@@ -165,6 +175,15 @@ class TrainingRecipe:
                 f"recipe {self.name!r}: an occlusion loss needs true occlusion masks, which only "
                 f"{OCCLUSION_DATASETS} have, and no temporal flip; got dataset {self.dataset!r}"
                 + (" with a temporal flip" if self.temporal_flip else "")
+            )
+        if self.loss == SELF_SUPERVISED_LOSS and (self.occlusion_loss_weight or self.loss_weights is not None):
+            raise PWOC3DError(
+                f"recipe {self.name!r}: the self-supervised loss reads no ground truth and has its own level "
+                f"weights; it takes no occlusion loss or loss_weights"
+            )
+        if self.visibility not in VISIBILITY_SOURCES:
+            raise PWOC3DError(
+                f"recipe {self.name!r}: unknown visibility {self.visibility!r}; choose one of {VISIBILITY_SOURCES}"
             )
         if self.stage_one_epochs is not None and not 1 <= self.stage_one_epochs < self.epochs:
             raise PWOC3DError(
@@ -329,6 +348,42 @@ RECIPES = {
         intra_op_threads=1,
     ),
 }
+
+
+# Self-supervised training (self_supervised.py): the images are the only data.
+# "self-supervised" trains on the user's stereo sequences (--data-root, the
+# layouts of `inference.inputs`, or a folder of such folders), the last tenth
+# of the samples held out (at most 16); crops of 256 x 512 (smaller frames
+# train whole, cut to multiples of 64). No photometric augmentation by
+# default, for the synthetic recipe's reason (on low-contrast textures its
+# noise and contrast drop held training at the mean estimate); with
+# `augment=True` one draw is applied to all four images, so that they stay
+# consistent with each other and the loss compares like with like. Its
+# budget, schedule and staged start are the synthetic recipe's, with a lower
+# peak rate (2e-4): its first use is adapting a trained model to the user's
+# domain (`--weights`, a run that is not staged), which a from-scratch rate
+# would first undo. "self-supervised-synthetic" is the synthetic recipe read
+# as if its scenes had no ground truth (the held-out scenes' ground truth only
+# scores the result), over 20 minutes: what docs/self-supervised.md measures.
+RECIPES["self-supervised"] = dataclasses.replace(
+    RECIPES["synthetic"],
+    name="self-supervised",
+    dataset="sequences",
+    crop_size=(256, 512),
+    learning_rates=(2e-4, 1e-5),
+    loss=SELF_SUPERVISED_LOSS,
+    mean_pixel=MEAN_PIXELS["kitti"],
+    validation_regions=("all",),
+    frame_size=None,
+    synthetic_size=None,
+    synthetic_train_scenes=(),
+)
+RECIPES["self-supervised-synthetic"] = dataclasses.replace(
+    RECIPES["synthetic"],
+    name="self-supervised-synthetic",
+    loss=SELF_SUPERVISED_LOSS,
+    time_budget_minutes=18.5,
+)
 
 
 def get_recipe(name, **overrides):
