@@ -10,7 +10,7 @@ DEFAULT_RECIPE = "synthetic"
 
 def add_parser(subparsers):
     from pwoc3d_keras.constants import DISTRIBUTIONS, VARIANTS
-    from pwoc3d_keras.training.recipes import LOSSES, RECIPES
+    from pwoc3d_keras.training.recipes import LOSSES, RECIPES, VISIBILITY_SOURCES
 
     synthetic = RECIPES["synthetic"]
     parser = subparsers.add_parser(
@@ -21,15 +21,22 @@ def add_parser(subparsers):
             "rendered on the fly, no download, a "
             f"{synthetic.time_budget_minutes:g}-minute budget), 'flyingthings3d' (the "
             "authors' pretraining) or 'kitti' (the authors' fine-tuning, from "
-            "FlyingThings3D weights). Writes to the output folder: backup/ (rerunning the "
+            "FlyingThings3D weights), without ground truth 'self-supervised' (the stereo "
+            "sequences in --data-root; with --weights, adapting a model to them) or "
+            "'self-supervised-synthetic' (the synthetic scenes' images only; docs/self-supervised.md). "
+            "Writes to the output folder: backup/ (rerunning the "
             "same command resumes at the next unfinished epoch), best.weights.h5 (lowest "
-            "validation SF outlier rate), training_log.csv, logs/ (TensorBoard), and at the "
+            "validation SF outlier rate; self-supervised: lowest validation loss), training_log.csv, "
+            "logs/ (TensorBoard), and at the "
             "end the table of EPE and outlier rates on the validation split next to the "
-            "zero-motion estimate (results.txt) and pictures of one validation sample."
+            "zero-motion estimate (results.txt; without ground truth, the photometric error) and "
+            "pictures of one validation sample."
         ),
     )
     parser.add_argument("--recipe", default=DEFAULT_RECIPE, help=f"recipe: {', '.join(RECIPES)} (default %(default)s)")
-    parser.add_argument("--data-root", help="the dataset's folder (not needed for synthetic)")
+    parser.add_argument("--data-root", help="the dataset's folder (not needed for synthetic); for "
+                                            "self-supervised, stereo sequences: left/ and right/, KITTI raw "
+                                            "image_02/ and image_03/, or a folder of such folders")
     parser.add_argument("--output", help="output folder (default runs/RECIPE)")
     parser.add_argument("--epochs", type=whole_number, help="epochs (default: the recipe's)")
     parser.add_argument("--steps-per-epoch", type=whole_number,
@@ -39,15 +46,20 @@ def add_parser(subparsers):
     parser.add_argument("--variant", default="full", choices=VARIANTS,
                         help="network variant (default %(default)s)")
     parser.add_argument("--loss", choices=LOSSES,
-                        help="loss: the authors' or the paper's multi-scale weights, or the fine-tuning loss "
-                             "(default: the recipe's)")
+                        help="loss: the authors' or the paper's multi-scale weights, the fine-tuning loss, or "
+                             "the self-supervised one, which reads the images only (default: the recipe's)")
+    parser.add_argument("--visibility", choices=VISIBILITY_SOURCES,
+                        help="self-supervised loss: which pixels count, from the estimate's own geometry "
+                             "(geometric) or the network's occlusion masks (network) (default: the recipe's, "
+                             "geometric)")
     parser.add_argument("--occlusion-loss", type=non_negative, metavar="WEIGHT",
                         help="also train the occlusion masks on the true ones with this weight (binary "
                              "cross-entropy at level 2; synthetic scenes only). A departure from the paper, "
                              "whose masks learn without occlusion labels (default: 0, none)")
     parser.add_argument("--staged", action=argparse.BooleanOptionalAction, default=None,
                         help="train the full variant without occlusion first, then with it (default: the "
-                             "recipe's choice; synthetic stages, the authors' recipes do not)")
+                             "recipe's choice for a run from scratch; synthetic and self-supervised stage, the "
+                             "authors' recipes and runs from --weights do not)")
     parser.add_argument("--time-budget", type=non_negative, metavar="MINUTES",
                         help="stop after this many minutes (default: the recipe's; 0 for none); the synthetic "
                              "recipe follows the budget unless --epochs is given: its learning rate and "
@@ -80,7 +92,8 @@ def run(args):
     report = train(
         recipe=recipe.name, output_dir=args.output or os.path.join("runs", recipe.name), data_root=args.data_root,
         variant=args.variant, weights=args.weights, epochs=args.epochs, steps_per_epoch=args.steps_per_epoch,
-        batch_size=args.batch_size, loss=args.loss, occlusion_loss=args.occlusion_loss, staged=args.staged,
+        batch_size=args.batch_size, loss=args.loss, occlusion_loss=args.occlusion_loss, visibility=args.visibility,
+        staged=args.staged,
         time_budget=_budget_seconds(args, recipe), seed=args.seed, dtype_policy=dtype_policy(args),
         distribute=distribution,
     )

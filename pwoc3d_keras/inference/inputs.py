@@ -11,7 +11,11 @@ Three layouts are understood:
 - a stereo sequence: a folder with `left/` and `right/` holding equally named
   frames; frames are sorted by name, digit runs compared as numbers
   (`frame2` before `frame10`), and each pair of consecutive frames t, t+1 is a
-  sample named after frame t.
+  sample named after frame t. A KITTI raw drive (`image_02/` and `image_03/`,
+  the rectified colour cameras, each with its frames in `data/`) is read the
+  same way.
+
+Training reads a folder of such sequences too (`sequence_collection_samples`).
 
 Every function here only reads; nothing is written.
 """
@@ -31,6 +35,8 @@ from pwoc3d_keras.io.images import read_image
 _KITTI_SPLITS = ("training", "testing")
 _KITTI_FRAME = re.compile(r"^(\d{6})_10\.png$")
 _KITTI_IMAGE_FOLDERS = {"left": "image_2", "right": "image_3"}
+# KITTI raw's rectified colour cameras, left and right.
+_KITTI_RAW_FOLDERS = ("image_02", "image_03")
 
 
 class SampleFiles(NamedTuple):
@@ -94,7 +100,9 @@ def read_sample(sample):
 
 
 class ImageSamples(Sequence):
-    """The images of a list of `SampleFiles`, read when indexed (a sequence of sample dicts)."""
+    """The images of a list of `SampleFiles`, read when indexed (a sequence of sample dicts, images only)."""
+
+    sample_keys = IMAGE_KEYS
 
     def __init__(self, samples):
         self.samples = list(samples)
@@ -107,11 +115,52 @@ class ImageSamples(Sequence):
         return read_sample(self.samples[index])
 
 
-def _folder_samples(folder):
+def sequence_collection_samples(root):
+    """The samples of a stereo sequence folder, or of every sequence folder directly inside `root`.
+
+    A sequence is a folder of a layout `discover_samples` reads (module
+    docstring). When `root` is none, each of its subfolders that is one
+    contributes its samples, named "subfolder/frame", the subfolders in
+    natural order (a KITTI raw date folder holds its drives so). Raises
+    FileNotFoundError for a missing `root`, PWOC3DError when no sequence is found.
+    """
+    root = pathlib.Path(root)
+    if not root.is_dir():
+        raise FileNotFoundError(errno.ENOENT, "sequence folder not found", str(root))
+    if _layout(root) is not None:
+        return _folder_samples(root)
+    samples = []
+    for folder in sorted((path for path in root.iterdir() if path.is_dir() and not path.name.startswith(".")),
+                         key=lambda path: _natural_key(path.name)):
+        if _layout(folder) is not None:
+            samples += [SampleFiles(f"{folder.name}/{sample.name}", sample.paths) for sample in _folder_samples(folder)]
+    if not samples:
+        raise PWOC3DError(
+            f"{root}: no stereo sequence; expected left/ and right/ (or KITTI image_2/ and image_3/, or KITTI raw "
+            f"image_02/ and image_03/) in it or in its subfolders"
+        )
+    return samples
+
+
+def _layout(folder):
+    """The layout `folder` is, by the subfolders it holds: "kitti", "kitti_raw", "sequence", or None."""
     if (folder / "image_2").is_dir() or (folder / "image_3").is_dir():
-        return _kitti_samples(folder)
+        return "kitti"
+    if (folder / "image_02").is_dir() or (folder / "image_03").is_dir():
+        return "kitti_raw"
     if (folder / "left").is_dir() or (folder / "right").is_dir():
-        return _sequence_samples(folder)
+        return "sequence"
+    return None
+
+
+def _folder_samples(folder):
+    layout = _layout(folder)
+    if layout == "kitti":
+        return _kitti_samples(folder)
+    if layout == "kitti_raw":
+        return _sequence_samples(folder, *(_kitti_raw_frames(folder / side) for side in _KITTI_RAW_FOLDERS))
+    if layout == "sequence":
+        return _sequence_samples(folder, folder / "left", folder / "right")
     splits = [folder / split for split in _KITTI_SPLITS if (folder / split / "image_2").is_dir()]
     if len(splits) == 1:
         return _kitti_samples(splits[0])
@@ -119,7 +168,7 @@ def _folder_samples(folder):
         raise PWOC3DError(f"{folder} holds both KITTI splits; pass {splits[0]} or {splits[1]}")
     raise PWOC3DError(
         f"{folder}: no known layout; expected KITTI image_2/ and image_3/ (or training/ or testing/ "
-        f"holding them), or a sequence with left/ and right/"
+        f"holding them), a sequence with left/ and right/, or a KITTI raw drive with image_02/ and image_03/"
     )
 
 
@@ -143,19 +192,26 @@ def _kitti_samples(folder):
     return samples
 
 
-def _sequence_samples(folder):
-    left, right = _frame_names(folder / "left"), _frame_names(folder / "right")
+def _kitti_raw_frames(side):
+    """The folder of a KITTI raw camera's frames: `side/data` as KITTI ships it, else `side` itself."""
+    return side / "data" if (side / "data").is_dir() else side
+
+
+def _sequence_samples(folder, left_folder, right_folder):
+    left, right = _frame_names(left_folder), _frame_names(right_folder)
+    left_name, right_name = (path.relative_to(folder).as_posix() + "/" for path in (left_folder, right_folder))
     if left != right:
         only_left, only_right = sorted(set(left) - set(right)), sorted(set(right) - set(left))
         raise PWOC3DError(
-            f"{folder}: left/ and right/ must hold equally named frames; only in left/: {only_left or 'none'}, "
-            f"only in right/: {only_right or 'none'}"
+            f"{folder}: {left_name} and {right_name} must hold equally named frames; only in {left_name}: "
+            f"{only_left or 'none'}, only in {right_name}: {only_right or 'none'}"
         )
     if len(left) < 2:
         raise PWOC3DError(f"{folder}: a sequence needs at least two frames, found {len(left)}")
+    cameras = {"left": left_folder, "right": right_folder}
     samples = []
     for frame_t0, frame_t1 in zip(left, left[1:]):
-        paths = image_paths(lambda camera, time: folder / camera / (frame_t0, frame_t1)[time])
+        paths = image_paths(lambda camera, time: cameras[camera] / (frame_t0, frame_t1)[time])
         samples.append(SampleFiles(pathlib.Path(frame_t0).stem, paths))
     return samples
 

@@ -4,19 +4,25 @@
 Python API leaves the same files as `pwoc3d train`, which prints the
 report's `summary()`. The output folder then also holds:
 
-    results.txt          the tables of `scoring.format_results` (EPE, outlier rates, occlusion scores)
+    results.txt          the tables of `scoring.format_results` (EPE, outlier rates, occlusion scores);
+                         for a validation split without ground truth (a folder of stereo
+                         sequences), the photometric error instead (`format_photometric`)
     pictures/            `save_visualization` of the first validation sample
 """
 
 import dataclasses
 import os
 
-from pwoc3d_keras.contract import GT_SCENE_FLOW, GT_VALID, PRED_OCCLUSION, PRED_SCENE_FLOW
+import keras
+import numpy as np
+
+from pwoc3d_keras.contract import GT_SCENE_FLOW, GT_VALID, IMAGE_KEYS, OCCLUSION_VIEWS, PRED_OCCLUSION, PRED_SCENE_FLOW
 from pwoc3d_keras.evaluation.opencv_baseline import OPENCV_ROW, opencv_scene_flow
-from pwoc3d_keras.evaluation.scoring import format_results, score
+from pwoc3d_keras.evaluation.scoring import MODEL_ROW, ZERO_ROW, format_results, score
 from pwoc3d_keras.inference.predictor import Predictor
 from pwoc3d_keras.io.atomic import atomic_open
 from pwoc3d_keras.training.callbacks import BEST_WEIGHTS, TRAINING_LOG, tensorboard_available
+from pwoc3d_keras.training.self_supervised import photometric_scores
 from pwoc3d_keras.visualization import save_visualization
 
 RESULTS_FILE = "results.txt"
@@ -73,16 +79,56 @@ def write_report(model, history, recipe, val_source, output_dir, verbose=1):
 
     On the synthetic scenes, which have no published results, the OpenCV
     SGBM + DIS baseline is scored beside the model to show what a good row
-    looks like. `verbose` shows the scoring's progress bar.
+    looks like. Without ground truth in `val_source` the model and zero
+    motion are scored by their photometric error (`photometric_results`).
+    `verbose` shows the scoring's progress bar.
     """
-    baseline = {OPENCV_ROW: opencv_scene_flow} if recipe.dataset == "synthetic" else None
-    results = score(model, val_source, methods=baseline, verbose=verbose)
-    table = format_results(results)
+    has_ground_truth = GT_SCENE_FLOW in val_source.sample_keys
+    if has_ground_truth:
+        baseline = {OPENCV_ROW: opencv_scene_flow} if recipe.dataset == "synthetic" else None
+        results = score(model, val_source, methods=baseline, verbose=verbose)
+        table = format_results(results)
+    else:
+        results = photometric_results(model, val_source, verbose=verbose)
+        table = format_photometric(results)
     with atomic_open(os.path.join(output_dir, RESULTS_FILE), "w") as f:
         f.write(table + "\n")
     sample = val_source[0]
     prediction = Predictor(model).predict_batch([sample])[0]
     pictures = save_visualization(os.path.join(output_dir, PICTURE_FOLDER), "val_000", sample,
                                   prediction[PRED_SCENE_FLOW], occlusion=prediction.get(PRED_OCCLUSION),
-                                  ground_truth=sample[GT_SCENE_FLOW], valid=sample[GT_VALID])
+                                  ground_truth=sample.get(GT_SCENE_FLOW), valid=sample.get(GT_VALID))
     return TrainingReport(model, history, output_dir, results, table, tuple(pictures))
+
+
+def photometric_results(model, source, verbose=1):
+    """{row: scores} of `self_supervised.photometric_scores` averaged over `source`: "PWOC-3D" and "zero motion".
+
+    Each sample's prediction at its own size; the zero-motion row shows what
+    the images' differences are before any motion is explained.
+    """
+    predictor = Predictor(model)
+    rows = {MODEL_ROW: [], ZERO_ROW: []}
+    progress = keras.utils.Progbar(len(source), verbose=verbose, unit_name="frame")
+    for index in range(len(source)):
+        sample = source[index]
+        images = {key: sample[key][None] for key in IMAGE_KEYS}
+        scene_flow = predictor.predict_batch([sample])[0][PRED_SCENE_FLOW][None]
+        rows[MODEL_ROW].append(photometric_scores(images, scene_flow))
+        rows[ZERO_ROW].append(photometric_scores(images, np.zeros_like(scene_flow)))
+        progress.update(index + 1)
+    return {row: {key: float(np.mean([scores[key] for scores in runs])) for key in runs[0]}
+            for row, runs in rows.items()}
+
+
+def format_photometric(results):
+    """The text of `photometric_results`: per warped view, the census distance and the share of visible pixels."""
+    views = OCCLUSION_VIEWS
+    header = f"{'':<14}" + "".join(f"{'census ' + view:>18}" for view in views) + "".join(
+        f"{'visible ' + view:>18}" for view in views)
+    lines = ["photometric error on the held-out frames (census distance over visible pixels, 0..1; no ground truth)",
+             header]
+    for row, scores in results.items():
+        lines.append(f"{row:<14}" + "".join(f"{scores['census_' + view]:>18.4f}" for view in views)
+                     + "".join(f"{scores['visible_' + view]:>18.3f}" for view in views))
+    return "\n".join(lines)

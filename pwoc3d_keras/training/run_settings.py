@@ -13,6 +13,7 @@ import os
 
 from pwoc3d_keras.errors import FormatError, PWOC3DError
 from pwoc3d_keras.io.atomic import atomic_open
+from pwoc3d_keras.training.recipes import SELF_SUPERVISED_LOSS
 
 SETTINGS_FILE = "settings.json"
 
@@ -25,6 +26,7 @@ FLAGS = {
     "crop_size": "the recipe's crop_size",
     "loss": "--loss",
     "occlusion_loss": "--occlusion-loss",
+    "visibility": "--visibility",
     "precision": "--precision",
     "distribute": "--distribute",
     "replicas": "the devices of --distribute",
@@ -43,6 +45,8 @@ def run_settings(recipe, variant, staged, dtype_policy, distribution, width):
         "loss": recipe.loss,
         # None rather than 0, so that the folders of runs from before the flag resume.
         "occlusion_loss": recipe.occlusion_loss_weight or None,
+        # Only the self-supervised loss has one; None elsewhere, as for the folders of earlier runs.
+        "visibility": recipe.visibility if recipe.loss == SELF_SUPERVISED_LOSS else None,
         "precision": dtype_policy,
         "distribute": distribution.name,
         "replicas": distribution.replicas,

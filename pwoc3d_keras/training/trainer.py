@@ -31,6 +31,7 @@ the global batch, and only the chief process writes to `output_dir`.
 
 import contextlib
 import dataclasses
+import functools
 import os
 
 import keras
@@ -44,15 +45,16 @@ from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, load_pwoc3d
 from pwoc3d_keras.models.precision import resolve_policy
 from pwoc3d_keras.training import backup
 from pwoc3d_keras.training.budget_schedule import SHARE_LOG, TICKS, UNBOUNDED_EPOCHS, BudgetSchedule
-from pwoc3d_keras.training.callbacks import BACKUP_FOLDER, ProgressBar, TimeBudget, training_callbacks
+from pwoc3d_keras.training.callbacks import BACKUP_FOLDER, BEST_MONITOR, ProgressBar, TimeBudget, training_callbacks
 from pwoc3d_keras.training.distribution import Distribution, make_distribution
 from pwoc3d_keras.training.losses import FineTuningLoss, OcclusionLoss, multiscale_loss
 from pwoc3d_keras.training.metrics import scene_flow_metrics
 from pwoc3d_keras.training.pipeline import make_dataset
-from pwoc3d_keras.training.recipes import FINE_TUNING_LOSS, TrainingRecipe, get_recipe
+from pwoc3d_keras.training.recipes import FINE_TUNING_LOSS, SELF_SUPERVISED_LOSS, TrainingRecipe, get_recipe
 from pwoc3d_keras.training.report import TrainingReport, write_report
 from pwoc3d_keras.training.run_settings import check_run_settings, run_settings
-from pwoc3d_keras.training.sources import recipe_sources
+from pwoc3d_keras.training.self_supervised import SelfSupervisedLoss, SelfSupervisedPWOC3D
+from pwoc3d_keras.training.sources import ImagesOnly, fit_crop_to_frames, recipe_sources
 from pwoc3d_keras.training.staging import copy_shared_weights
 from pwoc3d_keras.training.threads import set_intra_op_threads
 
@@ -68,7 +70,8 @@ def build_model(variant, mean_pixel, weights=None, dtype_policy=None, width=1.0,
     `variant` (e.g. "fpn" weights into a "full" model): every layer the two
     share is copied, the rest keeps its initialisation. The mean pixel stays
     `mean_pixel`. `dtype_policy` and `width` as in `PWOC3DConfig`;
-    `model_class` is `PWOC3D` or a subclass (`Distribution.model_class`).
+    `model_class` makes the model from its config: `PWOC3D`, a subclass
+    (`Distribution.model_class`) or the self-supervised one (`_model_class`).
     """
     model = model_class(PWOC3DConfig(variant=variant, mean_pixel=mean_pixel, dtype_policy=dtype_policy, width=width))
     if weights is not None:
@@ -81,7 +84,9 @@ def compile_for_recipe(model, recipe, steps_per_epoch, initial_step=0, jit_compi
     """Compile `model` with the recipe's optimizer (Adam or AdamW, its schedule and clipping), loss and metrics.
 
     The loss is the recipe's scene flow loss, plus its `OcclusionLoss` on the
-    occlusion output where it has a weight and the model that output.
+    occlusion output where it has a weight and the model that output. The
+    self-supervised loss is the model's own (`SelfSupervisedPWOC3D`): it is
+    compiled without a loss or metrics.
 
     `initial_step` starts the learning-rate schedule there (the second stage of
     a staged run). With `follow_budget` the optimizer's rate is a plain value
@@ -95,6 +100,15 @@ def compile_for_recipe(model, recipe, steps_per_epoch, initial_step=0, jit_compi
         optimizer = keras.optimizers.AdamW(rate, weight_decay=recipe.weight_decay, global_clipnorm=recipe.clipnorm)
     else:
         optimizer = keras.optimizers.Adam(rate, global_clipnorm=recipe.clipnorm)
+    if recipe.loss == SELF_SUPERVISED_LOSS:
+        if not isinstance(model, SelfSupervisedPWOC3D):
+            raise PWOC3DError(
+                f"recipe {recipe.name!r} trains with the self-supervised loss, which a SelfSupervisedPWOC3D "
+                f"computes; got a {type(model).__name__}"
+            )
+        # The model's `compute_loss` is the loss, and without ground truth there is nothing to score.
+        model.compile(optimizer=optimizer, jit_compile=jit_compile, run_eagerly=run_eagerly)
+        return
     if recipe.loss == FINE_TUNING_LOSS:
         losses, loss_weights = {PRED_SCENE_FLOW: FineTuningLoss()}, {PRED_SCENE_FLOW: 1.0}
     else:
@@ -139,7 +153,12 @@ def build_datasets(recipe, train_source, val_source, output_keys, seed=0, replic
     With several `replicas` validation batches hold one frame per replica and
     the split's last frames that fill no whole batch are left out (each
     replica needs a frame; the final scores use every frame).
+
+    For the self-supervised loss both datasets hold the images alone
+    (`sources.ImagesOnly`), whatever else the sources have.
     """
+    if recipe.loss == SELF_SUPERVISED_LOSS:
+        train_source, val_source = ImagesOnly(train_source), ImagesOnly(val_source)
     train = make_dataset(
         train_source,
         batch_size=recipe.batch_size,
@@ -205,13 +224,16 @@ def _fit_stage(model, run, output_dir, epochs, initial_epoch, stage_budget=None,
     verbose = run.verbose if chief else 0
     # Keras adds its own bar, of every metric, unless the list holds one.
     progress = [ProgressBar(count_epochs=run.schedule is None)] if verbose else []
+    # Without ground truth the best weights are those of the lowest validation loss.
+    monitor = "val_loss" if run.recipe.loss == SELF_SUPERVISED_LOSS else BEST_MONITOR
     return model.fit(
         train_data,
         epochs=epochs,
         initial_epoch=initial_epoch,
         steps_per_epoch=run.steps_per_epoch,
         validation_data=val_data,
-        callbacks=first + training_callbacks(output_dir, is_chief=chief) + budget + progress + list(run.callbacks),
+        callbacks=first + training_callbacks(output_dir, monitor=monitor, is_chief=chief) + budget + progress
+        + list(run.callbacks),
         verbose=verbose,
         # The dataset shuffles itself; Keras warns that it ignores its own shuffle.
         shuffle=False,
@@ -235,7 +257,9 @@ def _run_recipe(recipe, overrides, variant, staged, weights, time_budget):
     if variant not in VARIANTS:
         raise PWOC3DError(f"unknown variant {variant!r}; choose one of {VARIANTS}")
     if staged is None:
-        staged = recipe.staged and variant == "full"
+        # The staged start is for training from scratch: from weights, its
+        # first stage would drop their occlusion estimators.
+        staged = recipe.staged and variant == "full" and weights is None
     if staged and variant != "full":
         raise PWOC3DError(f"a staged start ends with the 'full' variant; got variant {variant!r}")
     if staged and recipe.epochs < 2:
@@ -258,6 +282,7 @@ def train(
     batch_size=None,
     loss=None,
     occlusion_loss=None,
+    visibility=None,
     staged=None,
     time_budget=None,
     seed=0,
@@ -285,9 +310,12 @@ def train(
         occlusion_loss: the weight of a loss on the true occlusion masks
             (`losses.OcclusionLoss`, a departure from the paper's label-free
             masks; synthetic scenes only), or None for the recipe's (0: none).
+        visibility: the self-supervised loss's visibility source
+            (`recipes.VISIBILITY_SOURCES`), or None for the recipe's.
         staged: train "fpn" for the first half of the epochs (or the recipe's
             `stage_one_epochs`), then "full" (see the module docstring); needs
-            `variant="full"`. None: the recipe's `staged` for the "full" variant.
+            `variant="full"`. None: the recipe's `staged` for the "full" variant
+            trained from scratch (without `weights`).
         time_budget: seconds of wall-clock time after which training stops at
             the end of a step (the epoch still validates and is backed up), or None.
             A recipe sized to a budget (`time_budget_minutes`) follows it unless
@@ -327,12 +355,13 @@ def train(
     """
     distribution = distribute if isinstance(distribute, Distribution) else make_distribution(distribute)
     overrides = {"epochs": epochs, "steps_per_epoch": steps_per_epoch, "batch_size": batch_size, "loss": loss,
-                 "occlusion_loss_weight": occlusion_loss}
+                 "occlusion_loss_weight": occlusion_loss, "visibility": visibility}
     recipe, staged, follow_budget = _run_recipe(recipe, overrides, variant, staged, weights, time_budget)
     set_intra_op_threads(recipe.intra_op_threads)
     distribution.check_batch_size(recipe.batch_size)
     check_output_folder(output_dir, "training output")
     train_source, val_source = recipe_sources(recipe, data_root, seed)
+    recipe = fit_crop_to_frames(recipe, train_source)
     run = TrainingRun(
         recipe=recipe,
         train_source=train_source,
@@ -383,6 +412,24 @@ def _budget_schedule(recipe, seconds, output_dir, distribution):
     return BudgetSchedule(seconds * (1.0 - share), recipe.rate_at, share, distribution.any_process)
 
 
+def _model_class(run, variant):
+    """The class (or constructor) of the run's `variant` model: the distribution's, or the self-supervised one.
+
+    Only the "full" variant has occlusion masks; the others weigh the
+    self-supervised loss by the geometric visibility whatever the recipe says.
+    """
+    model_class = run.distribution.model_class
+    if run.recipe.loss != SELF_SUPERVISED_LOSS:
+        return model_class
+    if model_class is not PWOC3D:
+        raise PWOC3DError(
+            f"--distribute {run.distribution.name} trains its own model class ({model_class.__name__}); "
+            f"the self-supervised loss needs SelfSupervisedPWOC3D: run it on one host"
+        )
+    visibility = run.recipe.visibility if variant == "full" else "geometric"
+    return functools.partial(SelfSupervisedPWOC3D, loss=SelfSupervisedLoss(visibility=visibility))
+
+
 def _train_stages(run, output_dir, variant, staged, weights, dtype_policy, width):
     recipe = run.recipe
     first_epoch = (recipe.stage_one_epochs or recipe.epochs // 2) if staged else 0
@@ -391,8 +438,9 @@ def _train_stages(run, output_dir, variant, staged, weights, dtype_policy, width
     # Once the full stage has backed up an epoch, the first stage is over: a
     # rerun, one with more epochs too, resumes the full model from its backup.
     staged = staged and _first_backup(os.path.join(output_dir, BACKUP_FOLDER)) is None
-    model_class = run.distribution.model_class
-    model = build_model("fpn" if staged else variant, recipe.mean_pixel, weights, dtype_policy, width, model_class)
+    first_variant = "fpn" if staged else variant
+    model = build_model(first_variant, recipe.mean_pixel, weights, dtype_policy, width,
+                        _model_class(run, first_variant))
     if staged:
         # The first stage's own deadline keeps time for the second, so a slow
         # machine still ends with the occlusion-aware model.
@@ -405,7 +453,8 @@ def _train_stages(run, output_dir, variant, staged, weights, dtype_policy, width
             return model, history
         if run.schedule is not None:
             first_epoch = history.epoch[-1] + 1
-        full = build_model("full", recipe.mean_pixel, dtype_policy=dtype_policy, width=width, model_class=model_class)
+        full = build_model("full", recipe.mean_pixel, dtype_policy=dtype_policy, width=width,
+                           model_class=_model_class(run, "full"))
         copy_shared_weights(model, full)
         model = full
     history = _fit_stage(model, run, output_dir, recipe.epochs, initial_epoch=first_epoch)

@@ -6,6 +6,7 @@ import pytest
 
 from pwoc3d_keras.errors import FormatError, PWOC3DError
 from pwoc3d_keras.inference import check_samples, discover_samples, read_sample
+from pwoc3d_keras.inference.inputs import sequence_collection_samples
 
 
 def _image(path, height=64, width=80, value=0):
@@ -99,6 +100,37 @@ def test_sequence_with_unequal_sides_names_the_odd_frames(tmp_path):
     _image(tmp_path / "right" / "a.png")
     with pytest.raises(PWOC3DError, match=r"only in left/: \['b.png'\]"):
         discover_samples([tmp_path])
+
+
+def test_kitti_raw_drive_pairs_image_02_with_image_03_from_their_data_folders(tmp_path):
+    for side in ("image_02", "image_03"):
+        for frame in range(3):
+            _image(tmp_path / side / "data" / f"{frame:010d}.png")
+    (tmp_path / "oxts").mkdir()
+    samples = discover_samples([tmp_path])
+    assert [s.name for s in samples] == ["0000000000", "0000000001"]
+    assert samples[1].paths["left_t0"] == tmp_path / "image_02" / "data" / "0000000001.png"
+    assert samples[1].paths["right_t1"] == tmp_path / "image_03" / "data" / "0000000002.png"
+    (tmp_path / "image_03" / "data" / "0000000002.png").unlink()
+    with pytest.raises(PWOC3DError, match=r"only in image_02/data/: \['0000000002.png'\]"):
+        discover_samples([tmp_path])
+
+
+def test_a_folder_of_sequences_yields_every_sequence_s_samples_named_by_folder(tmp_path):
+    for drive in ("drive10", "drive2"):
+        for name in ("0.png", "1.png", "2.png"):
+            _image(tmp_path / drive / "left" / name)
+            _image(tmp_path / drive / "right" / name)
+    (tmp_path / "notes").mkdir()
+    samples = sequence_collection_samples(tmp_path)
+    assert [s.name for s in samples] == ["drive2/0", "drive2/1", "drive10/0", "drive10/1"]
+    assert samples[2].paths["left_t1"] == tmp_path / "drive10" / "left" / "1.png"
+    # One sequence is a collection of itself.
+    assert [s.name for s in sequence_collection_samples(tmp_path / "drive2")] == ["0", "1"]
+    with pytest.raises(PWOC3DError, match="no stereo sequence"):
+        sequence_collection_samples(tmp_path / "notes")
+    with pytest.raises(FileNotFoundError, match="absent"):
+        sequence_collection_samples(tmp_path / "absent")
 
 
 @pytest.mark.parametrize("count", [2, 5])
