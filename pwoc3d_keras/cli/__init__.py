@@ -1,4 +1,4 @@
-"""The `pwoc3d` command: convert, train, evaluate, predict, visualize, export, weights.
+"""The `pwoc3d` command: convert, train, evaluate, predict, visualize, export, weights, synthesize.
 
 Each subcommand lives in its own module with `add_parser(subparsers)` and
 `run(args) -> int`. Exit codes: 0 success, 1 runtime failure, 2 bad usage or
@@ -13,7 +13,7 @@ import math
 import os
 import sys
 
-SUBCOMMANDS = ("convert", "train", "evaluate", "predict", "visualize", "export", "weights")
+SUBCOMMANDS = ("convert", "train", "evaluate", "predict", "visualize", "export", "weights", "synthesize")
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
 

@@ -10,6 +10,13 @@ Disk layout written by `SyntheticScenes.write(root)` and read by
     root/<name>/occlusion.png      visibility in right_t0, left_t1, right_t1 as R, G, B (0 or 255)
     root/<name>/object_map.png     8-bit grey, 255 on objects
 
+`SyntheticScenes.write_sequences(root)` writes the images alone, each sample
+as a two-frame stereo sequence, the layout `pwoc3d predict` and self-supervised
+training read:
+
+    root/<name>/left/0.png, 1.png     left t, left t+1
+    root/<name>/right/0.png, 1.png    right t, right t+1
+
 8-bit PNG rounds each colour to the nearest multiple of 1/255, so images read
 back differ from the in-memory ones by at most 1/510; ground truth and masks
 round-trip exactly. `valid` and `valid_backward` are all ones (synthetic
@@ -148,6 +155,24 @@ class SyntheticScenes(collections.abc.Sequence):
         }
         with atomic_open(root / METADATA_FILE, "w") as f:
             json.dump(metadata, f, indent=2)
+
+    def write_sequences(self, root, progress=None):
+        """Render every sample and write its four images under `root` as a stereo sequence of two frames.
+
+        Layout in the module docstring: ground truth is left out, so the folder
+        is what a user's own stereo rig gives. `progress`, if given, is called
+        with the number of samples written after each one.
+        """
+        root = pathlib.Path(root)
+        for index, name in enumerate(self.names):
+            sample = render_sample(self.scene(index), IMAGE_KEYS)
+            for key in IMAGE_KEYS:
+                camera, time = key.split("_t")
+                folder = root / name / camera
+                folder.mkdir(parents=True, exist_ok=True)
+                write_image(folder / f"{time}.png", sample[key])
+            if progress is not None:
+                progress(index + 1)
 
     @classmethod
     def from_directory(cls, root):
