@@ -81,7 +81,7 @@ class SelfSupervisedLoss:
                     "visibility='network' needs the occlusion masks of the 'full' variant; this model has none "
                     "(use visibility='geometric')"
                 )
-            masks = ops.stop_gradient(outputs[PRED_OCCLUSION])
+            masks = ops.stop_gradient(ops.cast(outputs[PRED_OCCLUSION], "float32"))
         total = 0.0
         for key, level, weight in zip(MULTISCALE_KEYS, PYRAMID_LEVELS, self.level_weights):
             if weight == 0.0:

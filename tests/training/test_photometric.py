@@ -36,7 +36,8 @@ def test_census_transform_and_distance_match_a_pixel_loop():
     images = rng.random((2, 9, 11, 3)).astype(np.float32)
     signature = ops.convert_to_numpy(census_transform(ops.convert_to_tensor(images)))
     for b in range(2):
-        np.testing.assert_allclose(signature[b], _census_reference(images[b]), atol=2e-5)
+        # float32 grey levels (0..255) and a convolution that sums in its own order: 1e-4 of a sign.
+        np.testing.assert_allclose(signature[b], _census_reference(images[b]), atol=1e-4)
     other = ops.convert_to_numpy(census_transform(ops.convert_to_tensor(images[::-1].copy())))
     squared = (signature - other) ** 2
     expected = np.mean(squared / (0.1 + squared), axis=-1)
