@@ -25,23 +25,22 @@ import numpy as np  # noqa: E402
 from keras import ops  # noqa: E402
 
 from machine import describe  # noqa: E402
-from pwoc3d_keras.contract import GT_OCCLUSION, GT_SCENE_FLOW, PRED_OCCLUSION, PRED_SCENE_FLOW  # noqa: E402
+from pwoc3d_keras.constants import ESTIMATE_SCALE  # noqa: E402
+from pwoc3d_keras.contract import GT_OCCLUSION, GT_SCENE_FLOW, IMAGE_KEYS, PRED_OCCLUSION, PRED_SCENE_FLOW  # noqa: E402
 from pwoc3d_keras.evaluation.occlusion import OcclusionEvaluator, format_occlusion_table  # noqa: E402
-from pwoc3d_keras.layers.warp import warp_displacement  # noqa: E402
-from pwoc3d_keras.models.pwoc3d import WARPED  # noqa: E402
+from pwoc3d_keras.training.self_supervised import SelfSupervisedLoss  # noqa: E402
 from pwoc3d_keras.training.sources import dataset_split  # noqa: E402
-from pwoc3d_keras.training.visibility import projected_visibility  # noqa: E402
 
 
-def geometric_visibility(scene_flow):
-    """(height, width, 3) visibility in OCCLUSION_VIEWS of a (height, width, 4) scene flow in pixels."""
-    estimate = ops.convert_to_tensor(scene_flow[None] / 20.0)
-    views = []
-    for view, mode in WARPED:
-        dx, dy = warp_displacement(estimate, mode, 0)
-        disparity = estimate[..., 2 if view == "right_t0" else 3] * 20.0
-        views.append(ops.convert_to_numpy(projected_visibility(dx, dy, disparity))[0])
-    return np.stack(views, axis=-1)
+def geometric_visibility(sample, scene_flow):
+    """(height, width, 3) visibility in OCCLUSION_VIEWS of a (height, width, 4) scene flow in pixels.
+
+    The loss's own computation (`SelfSupervisedLoss.view_errors` at the input size).
+    """
+    images = {key: ops.convert_to_tensor(sample[key][None]) for key in IMAGE_KEYS}
+    estimate = ops.convert_to_tensor(scene_flow[None] / ESTIMATE_SCALE)
+    _, visibilities = SelfSupervisedLoss().view_errors(images, estimate, level=0)
+    return np.stack([ops.convert_to_numpy(visible)[0] for visible in visibilities], axis=-1)
 
 
 def main():
@@ -62,11 +61,11 @@ def main():
     for index in range(min(args.scenes, len(source))):
         sample = source[index]
         truth = sample[GT_OCCLUSION]
-        evaluators["geometric, ground truth"].update(truth, geometric_visibility(sample[GT_SCENE_FLOW]))
+        evaluators["geometric, ground truth"].update(truth, geometric_visibility(sample, sample[GT_SCENE_FLOW]))
         if predictor is not None:
             prediction = predictor.predict_batch([sample])[0]
             evaluators["network masks"].update(truth, prediction[PRED_OCCLUSION])
-            evaluators["geometric, estimate"].update(truth, geometric_visibility(prediction[PRED_SCENE_FLOW]))
+            evaluators["geometric, estimate"].update(truth, geometric_visibility(sample, prediction[PRED_SCENE_FLOW]))
     print(format_occlusion_table({name: evaluator.results() for name, evaluator in evaluators.items()}))
 
 
