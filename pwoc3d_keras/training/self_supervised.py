@@ -25,8 +25,8 @@ from pwoc3d_keras.training.visibility import projected_visibility
 
 # Weights of the levels of MULTISCALE_KEYS (6, 5, 4, 3 and the refined 2). Level 6
 # of a 128 x 256 crop is 2 x 4 pixels, little to compare, so it counts half.
-# (A seventh term at the input size, the refined estimate upsampled as ARFlow
-# does, slowed the first steps: docs/self-supervised.md.)
+# (A sixth term at the input size, the refined estimate upsampled as ARFlow
+# does, slowed the fit of one scene: docs/self-supervised.md.)
 LEVEL_WEIGHTS = (0.5, 1.0, 1.0, 1.0, 1.0)
 SMOOTHNESS_WEIGHT = 0.1
 # Which disparity tells how near a pixel is in each warped view (d0 at t, d1 at t+1).

@@ -19,6 +19,11 @@ schedule continuing where the first stage's epochs end. With a time budget and
 the recipe's `stage_one_time_share`, the first stage stops at that share of the
 budget even if its epochs are not done.
 
+A self-supervised recipe trains a `SelfSupervisedPWOC3D` on the images alone
+(`self_supervised.py`): no compiled loss or metrics, the best weights by the
+validation loss, and a report by photometric error where the validation split
+has no ground truth.
+
 A recipe sized to a time budget (the synthetic one) follows it unless epochs
 are given (`budget_schedule.py`): the learning rate is set before every step
 from the share of the budget spent, the first stage ends at its share, and
