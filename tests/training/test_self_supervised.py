@@ -31,7 +31,8 @@ def _pyramid_outputs(scene_flow):
     return outputs
 
 
-@pytest.mark.multibackend
+# TensorFlow only: its terms are multibackend in test_photometric.py and test_visibility.py,
+# and under JAX, which compiles each eager operation, this costs 20 s.
 def test_the_true_motion_explains_the_images_better_than_none_or_half_of_it():
     scenes = SyntheticScenes(2, 128, 256, seed=7)
     loss = SelfSupervisedLoss()
