@@ -123,12 +123,11 @@ def photometric_results(model, source, verbose=1):
 
 def format_photometric(results):
     """The text of `photometric_results`: per warped view, the census distance and the share of visible pixels."""
-    views = OCCLUSION_VIEWS
-    header = f"{'':<14}" + "".join(f"{'census ' + view:>18}" for view in views) + "".join(
-        f"{'visible ' + view:>18}" for view in views)
+    header = f"{'':<14}" + "".join(f"{'census ' + view:>18}" for view in OCCLUSION_VIEWS) + "".join(
+        f"{'visible ' + view:>18}" for view in OCCLUSION_VIEWS)
     lines = ["photometric error on the held-out frames (census distance over visible pixels, 0..1; no ground truth)",
              header]
     for row, scores in results.items():
-        lines.append(f"{row:<14}" + "".join(f"{scores['census_' + view]:>18.4f}" for view in views)
-                     + "".join(f"{scores['visible_' + view]:>18.3f}" for view in views))
+        lines.append(f"{row:<14}" + "".join(f"{scores['census_' + view]:>18.4f}" for view in OCCLUSION_VIEWS)
+                     + "".join(f"{scores['visible_' + view]:>18.3f}" for view in OCCLUSION_VIEWS))
     return "\n".join(lines)

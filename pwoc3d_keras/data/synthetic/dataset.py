@@ -42,6 +42,7 @@ from pwoc3d_keras.contract import (
     IMAGE_KEYS,
     SAMPLE_KEYS,
     check_sample_keys,
+    image_paths,
 )
 from pwoc3d_keras.data.synthetic import ground_truth, render
 from pwoc3d_keras.data.synthetic.scene import SceneOptions, random_scene, stereo_camera
@@ -166,11 +167,10 @@ class SyntheticScenes(collections.abc.Sequence):
         root = pathlib.Path(root)
         for index, name in enumerate(self.names):
             sample = render_sample(self.scene(index), IMAGE_KEYS)
-            for key in IMAGE_KEYS:
-                camera, time = key.split("_t")
-                folder = root / name / camera
-                folder.mkdir(parents=True, exist_ok=True)
-                write_image(folder / f"{time}.png", sample[key])
+            paths = image_paths(lambda camera, time: root / name / camera / f"{time}.png")
+            for key, path in paths.items():
+                path.parent.mkdir(parents=True, exist_ok=True)
+                write_image(path, sample[key])
             if progress is not None:
                 progress(index + 1)
 
