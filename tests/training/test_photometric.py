@@ -86,3 +86,4 @@ def test_edge_aware_smoothness_matches_a_loop_and_a_one_pixel_axis_adds_nothing(
     flat = ops.convert_to_numpy(edge_aware_smoothness(ops.convert_to_tensor(field[:, :1]),
                                                       ops.convert_to_tensor(image[:, :1])))
     assert np.all(np.isfinite(flat))
+
