@@ -81,6 +81,9 @@ class TrainingRecipe:
             temporal flip (which leaves left t's masks unknown).
         visibility: self-supervised loss only: where its visibility weights come
             from, one of `self_supervised.VISIBILITY_SOURCES`.
+        search_level: self-supervised loss only: the pyramid level of its block
+            matcher's exhaustive search (`block_matching.search_target`), whose
+            ranges are in that level's pixels; one level coarser doubles them.
         intra_op_threads: TensorFlow only: the threads one CPU operation may use
             (`threads.set_intra_op_threads`, applied by `trainer.train`), or None
             for TensorFlow's default of every core.
@@ -118,6 +121,7 @@ class TrainingRecipe:
     intra_op_threads: int | None = None
     occlusion_loss_weight: float = 0.0
     visibility: str = "geometric"
+    search_level: int = 2
 
     def __post_init__(self):
         if self.dataset not in TRAINING_DATASETS:
@@ -184,6 +188,10 @@ class TrainingRecipe:
         if self.visibility not in VISIBILITY_SOURCES:
             raise PWOC3DError(
                 f"recipe {self.name!r}: unknown visibility {self.visibility!r}; choose one of {VISIBILITY_SOURCES}"
+            )
+        if not 1 <= self.search_level <= 6:
+            raise PWOC3DError(
+                f"recipe {self.name!r}: search_level must be a pyramid level in 1..6, got {self.search_level}"
             )
         if self.stage_one_epochs is not None and not 1 <= self.stage_one_epochs < self.epochs:
             raise PWOC3DError(
@@ -371,6 +379,7 @@ RECIPES["self-supervised"] = dataclasses.replace(
     dataset="sequences",
     crop_size=(256, 512),
     learning_rates=(2e-4, 1e-5),
+    search_level=3,
     loss=SELF_SUPERVISED_LOSS,
     mean_pixel=MEAN_PIXELS["kitti"],
     validation_regions=("all",),

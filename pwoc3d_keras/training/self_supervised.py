@@ -19,6 +19,7 @@ from pwoc3d_keras.constants import ESTIMATE_SCALE, PYRAMID_LEVELS
 from pwoc3d_keras.contract import IMAGE_KEYS, MULTISCALE_KEYS, OCCLUSION_VIEWS, PRED_OCCLUSION
 from pwoc3d_keras.layers.warp import bilinear_warp, warp_displacement
 from pwoc3d_keras.models.pwoc3d import PWOC3D, WARPED
+from pwoc3d_keras.training.block_matching import COARSE_LEVEL, FINE_LEVEL, search_target
 from pwoc3d_keras.training.photometric import census_distance, census_transform, edge_aware_smoothness, level_image
 from pwoc3d_keras.training.recipes import VISIBILITY_SOURCES
 from pwoc3d_keras.training.visibility import projected_visibility
@@ -29,6 +30,7 @@ from pwoc3d_keras.training.visibility import projected_visibility
 # does, slowed the fit of one scene: docs/self-supervised.md.)
 LEVEL_WEIGHTS = (0.5, 1.0, 1.0, 1.0, 1.0)
 SMOOTHNESS_WEIGHT = 0.1
+SEARCH_WEIGHT = 1.0
 # Which disparity tells how near a pixel is in each warped view (d0 at t, d1 at t+1).
 _VIEW_DISPARITY = {"right_t0": 2, "left_t1": 3, "right_t1": 3}
 _EPSILON = 1e-6
@@ -63,7 +65,8 @@ class SelfSupervisedLoss:
         visibility: one of `VISIBILITY_SOURCES`.
     """
 
-    def __init__(self, level_weights=LEVEL_WEIGHTS, smoothness_weight=SMOOTHNESS_WEIGHT, visibility="geometric"):
+    def __init__(self, level_weights=LEVEL_WEIGHTS, smoothness_weight=SMOOTHNESS_WEIGHT, visibility="geometric",
+                 search_weight=SEARCH_WEIGHT, search_level=COARSE_LEVEL):
         if visibility not in VISIBILITY_SOURCES:
             raise ValueError(f"visibility must be one of {VISIBILITY_SOURCES}, got {visibility!r}")
         if len(level_weights) != len(MULTISCALE_KEYS):
@@ -71,6 +74,10 @@ class SelfSupervisedLoss:
         self.level_weights = tuple(float(w) for w in level_weights)
         self.smoothness_weight = float(smoothness_weight)
         self.visibility = visibility
+        if not FINE_LEVEL <= int(search_level) <= max(PYRAMID_LEVELS):
+            raise ValueError(f"search_level must be in {FINE_LEVEL}..{max(PYRAMID_LEVELS)}, got {search_level}")
+        self.search_weight = float(search_weight)
+        self.search_level = int(search_level)
 
     def __call__(self, images, outputs):
         """The loss, a scalar. `images`: the model's input dict; `outputs`: its output dict."""
@@ -83,9 +90,15 @@ class SelfSupervisedLoss:
                 )
             masks = ops.stop_gradient(ops.cast(outputs[PRED_OCCLUSION], "float32"))
         total = 0.0
+        target = search_target(images, self.search_level) if self.search_weight else None
         for key, level, weight in zip(MULTISCALE_KEYS, PYRAMID_LEVELS, self.level_weights):
             if weight == 0.0:
                 continue
+            if target is not None:
+                factor = 2 ** (level - FINE_LEVEL)
+                level_target = target if factor == 1 else ops.average_pool(target, factor, strides=factor)
+                error = ops.abs(ops.cast(outputs[key], "float32") - level_target) * (ESTIMATE_SCALE / 2.0**level)
+                total = total + weight * self.search_weight * ops.mean(error)
             level_masks = None
             if masks is not None:
                 factor = 2 ** (level - 2)
@@ -125,7 +138,7 @@ class SelfSupervisedLoss:
 
     def get_config(self):
         return {"level_weights": self.level_weights, "smoothness_weight": self.smoothness_weight,
-                "visibility": self.visibility}
+                "visibility": self.visibility, "search_weight": self.search_weight, "search_level": self.search_level}
 
     @classmethod
     def from_config(cls, config):

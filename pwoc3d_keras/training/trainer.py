@@ -432,7 +432,8 @@ def _model_class(run, variant):
             f"the self-supervised loss needs SelfSupervisedPWOC3D: run it on one host"
         )
     visibility = run.recipe.visibility if variant == "full" else "geometric"
-    return functools.partial(SelfSupervisedPWOC3D, loss=SelfSupervisedLoss(visibility=visibility))
+    loss = SelfSupervisedLoss(visibility=visibility, search_level=run.recipe.search_level)
+    return functools.partial(SelfSupervisedPWOC3D, loss=loss)
 
 
 def _train_stages(run, output_dir, variant, staged, weights, dtype_policy, width):

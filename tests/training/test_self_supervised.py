@@ -65,7 +65,8 @@ def test_network_visibility_reads_the_masks_and_needs_them():
 
 
 def test_the_model_round_trips_its_config_and_its_weights_are_a_pwoc3d_s():
-    loss = SelfSupervisedLoss(level_weights=(0.0, 1.0, 1.0, 1.0, 2.0), smoothness_weight=0.3, visibility="network")
+    loss = SelfSupervisedLoss(level_weights=(0.0, 1.0, 1.0, 1.0, 2.0), smoothness_weight=0.3, visibility="network",
+                              search_weight=0.5, search_level=3)
     model = SelfSupervisedPWOC3D(small_config("full"), loss=loss)
     copy = SelfSupervisedPWOC3D.from_config(model.get_config())
     assert copy.self_supervised_loss.get_config() == loss.get_config()
@@ -149,3 +150,4 @@ def test_fit_steps_lower_the_self_supervised_loss():
     losses = history.history["loss"]
     assert np.all(np.isfinite(losses))
     assert min(losses[-3:]) < 0.9 * losses[0], losses
+
