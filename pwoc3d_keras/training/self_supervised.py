@@ -6,9 +6,12 @@ those images back onto left t must reproduce it wherever the pixel is visible;
 the census distance measures how well it does (`photometric.py`), the
 visibility comes from the estimate's own geometry (`visibility.py`) or from the
 network's occlusion masks, and an edge-aware smoothness term fills in where
-the images say nothing. No ground truth enters: the loss reads the model's
-inputs and outputs, and `SelfSupervisedPWOC3D` computes it in place of a
-compiled loss, so that `model.fit` trains on batches of images only.
+the images say nothing. That gradient only sees a pixel or two around the
+estimate, so a search term pulls each level towards where block matching of
+the images puts the pixel (`block_matching.py`). No ground truth enters: the
+loss reads the model's inputs and outputs, and `SelfSupervisedPWOC3D` computes
+it in place of a compiled loss, so that `model.fit` trains on batches of
+images only.
 docs/self-supervised.md has the terms, their formulas and the choices' figures.
 """
 
@@ -36,6 +39,13 @@ _VIEW_DISPARITY = {"right_t0": 2, "left_t1": 3, "right_t1": 3}
 _EPSILON = 1e-6
 
 
+def _block_average(field, doublings):
+    """`field` (batch, h, w, c) averaged over 2**doublings blocks; None stays None."""
+    if field is None or doublings == 0:
+        return field
+    return ops.average_pool(field, 2**doublings, strides=2**doublings)
+
+
 @keras.saving.register_keras_serializable(package="pwoc3d")
 class SelfSupervisedLoss:
     """The self-supervised loss of PWOC-3D's outputs, given its four input images.
@@ -49,10 +59,14 @@ class SelfSupervisedLoss:
         V_k     = visibility of left t's pixels in view k (0 or 1, or the soft mask)
         P_l     = mean over k of  sum(V_k rho_k) / sum(V_k)                (batch,)
         S_l     = edge_aware_smoothness(E_l * 20 / 2**l, I_left_t0)        (batch,)
+        M_l     = mean |E_l - T_l| * 20 / 2**l                              (batch,)
 
-        loss    = mean over the batch of  sum over l of w_l (P_l + lambda S_l)
+        loss    = mean over the batch of  sum over l of w_l (P_l + lambda S_l + mu M_l)
 
-    with w = `level_weights` and lambda = `smoothness_weight`. V_k is a weight
+    with w = `level_weights`, lambda = `smoothness_weight`, mu =
+    `search_weight`, and T_l the block matcher's match
+    (`block_matching.search_target`, exhaustive at level `search_level`,
+    refined down to level 1) averaged to level l, without gradient. V_k is a weight
     without gradient: `visibility="geometric"` takes `projected_visibility` of
     the pixel's landing point and disparity in view k (d0 for right t, d1 at
     t+1); "network" the model's `PRED_OCCLUSION` channel of view k, averaged over
@@ -63,6 +77,9 @@ class SelfSupervisedLoss:
         level_weights: five weights, for levels 6, 5, 4, 3 and the refined 2.
         smoothness_weight: lambda.
         visibility: one of `VISIBILITY_SOURCES`.
+        search_weight: mu; 0 leaves the search out.
+        search_level: the level of the block matcher's exhaustive search (its
+            ranges are in that level's pixels).
     """
 
     def __init__(self, level_weights=LEVEL_WEIGHTS, smoothness_weight=SMOOTHNESS_WEIGHT, visibility="geometric",
@@ -89,31 +106,32 @@ class SelfSupervisedLoss:
                     "(use visibility='geometric')"
                 )
             masks = ops.stop_gradient(ops.cast(outputs[PRED_OCCLUSION], "float32"))
-        total = 0.0
         target = search_target(images, self.search_level) if self.search_weight else None
+        total = 0.0
         for key, level, weight in zip(MULTISCALE_KEYS, PYRAMID_LEVELS, self.level_weights):
             if weight == 0.0:
                 continue
-            if target is not None:
-                factor = 2 ** (level - FINE_LEVEL)
-                level_target = target if factor == 1 else ops.average_pool(target, factor, strides=factor)
-                error = ops.abs(ops.cast(outputs[key], "float32") - level_target) * (ESTIMATE_SCALE / 2.0**level)
-                total = total + weight * self.search_weight * ops.mean(error)
-            level_masks = None
-            if masks is not None:
-                factor = 2 ** (level - 2)
-                level_masks = masks if factor == 1 else ops.average_pool(masks, factor, strides=factor)
-            total = total + weight * ops.mean(self.level_loss(images, outputs[key], level, level_masks))
+            total = total + weight * ops.mean(self.level_loss(
+                images, outputs[key], level, _block_average(masks, level - 2), _block_average(target, level - FINE_LEVEL)
+            ))
         return total
 
-    def level_loss(self, images, estimate, level, masks=None):
-        """P_l + lambda S_l of one level: (batch,). `masks`: the level's (batch, h, w, 3) visibility, or None."""
+    def level_loss(self, images, estimate, level, masks=None, target=None):
+        """P_l + lambda S_l + mu M_l of one level: (batch,).
+
+        `masks`: the level's (batch, h, w, 3) visibility, or None (geometric);
+        `target`: the search target on the level's grid, or None (no search term).
+        """
         estimate = ops.cast(estimate, "float32")
+        to_pixels = ESTIMATE_SCALE / 2.0**level
         pyramid = {key: level_image(ops.cast(images[key], "float32"), level) for key in IMAGE_KEYS}
         errors, _ = self.view_errors(pyramid, estimate, level, masks)
         photometric = ops.mean(ops.stack(errors, axis=-1), axis=-1)
-        smoothness = edge_aware_smoothness(estimate * (ESTIMATE_SCALE / 2.0**level), pyramid["left_t0"])
-        return photometric + self.smoothness_weight * smoothness
+        smoothness = edge_aware_smoothness(estimate * to_pixels, pyramid["left_t0"])
+        loss = photometric + self.smoothness_weight * smoothness
+        if target is not None:
+            loss = loss + self.search_weight * ops.mean(ops.abs(estimate - target), axis=(1, 2, 3)) * to_pixels
+        return loss
 
     def view_errors(self, pyramid, estimate, level, masks=None):
         """Per view of OCCLUSION_VIEWS: its mean census distance over visible pixels (batch,), and its visibility.

@@ -115,12 +115,14 @@ def test_no_ground_truth_reaches_the_pipeline_or_the_loss(tmp_path, monkeypatch)
         return compute_loss(self, x, y, y_pred, sample_weight, training)
 
     monkeypatch.setattr(SelfSupervisedPWOC3D, "compute_loss", recording_compute_loss)
-    recipe = get_recipe("self-supervised-synthetic", frame_size=(64, 64), synthetic_size=(3, 1), steps_per_epoch=2)
+    recipe = get_recipe("self-supervised-synthetic", frame_size=(64, 64), synthetic_size=(3, 1), steps_per_epoch=2,
+                        search_level=3)
     report = train(recipe=recipe, output_dir=str(tmp_path), width=SMALL_WIDTH, epochs=2, verbose=0,
                    run_eagerly=FEW_STEPS_EAGERLY, evaluate=False)
     assert read and read <= set(IMAGE_KEYS), read
     assert calls and all(keys == sorted(IMAGE_KEYS) and y is None for keys, y in calls), calls
     assert isinstance(report.model, SelfSupervisedPWOC3D)
+    assert report.model.self_supervised_loss.search_level == 3
     history = report.history.history
     assert np.isfinite(history["loss"]).all() and np.isfinite(history["val_loss"]).all()
     assert all(np.isfinite(w).all() for w in report.model.get_weights())
@@ -134,6 +136,10 @@ def test_the_self_supervised_loss_needs_its_model_and_takes_no_ground_truth_opti
         dataclasses.replace(recipe, occlusion_loss_weight=1.0)
     with pytest.raises(Exception, match="unknown visibility"):
         dataclasses.replace(recipe, visibility="oracle")
+    with pytest.raises(Exception, match="search_level must be a pyramid level in 1..6, got 0"):
+        dataclasses.replace(recipe, search_level=0)
+    with pytest.raises(ValueError, match="search_level must be in 1..6, got 7"):
+        SelfSupervisedLoss(search_level=7)
 
 
 @pytest.mark.multibackend
