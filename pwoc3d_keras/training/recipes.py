@@ -84,6 +84,8 @@ class TrainingRecipe:
         search_level: self-supervised loss only: the pyramid level of its block
             matcher's exhaustive search (`block_matching.search_target`), whose
             ranges are in that level's pixels; one level coarser doubles them.
+        search_weight: self-supervised loss only: the weight of its search term
+            (0 leaves it out; `trainer.train` does so for a run from weights).
         intra_op_threads: TensorFlow only: the threads one CPU operation may use
             (`threads.set_intra_op_threads`, applied by `trainer.train`), or None
             for TensorFlow's default of every core.
@@ -122,6 +124,7 @@ class TrainingRecipe:
     occlusion_loss_weight: float = 0.0
     visibility: str = "geometric"
     search_level: int = 2
+    search_weight: float = 1.0
 
     def __post_init__(self):
         if self.dataset not in TRAINING_DATASETS:
@@ -189,6 +192,8 @@ class TrainingRecipe:
             raise PWOC3DError(
                 f"recipe {self.name!r}: unknown visibility {self.visibility!r}; choose one of {VISIBILITY_SOURCES}"
             )
+        if self.search_weight < 0:
+            raise PWOC3DError(f"recipe {self.name!r}: search_weight must be >= 0, got {self.search_weight}")
         if not 1 <= self.search_level <= 6:
             raise PWOC3DError(
                 f"recipe {self.name!r}: search_level must be a pyramid level in 1..6, got {self.search_level}"

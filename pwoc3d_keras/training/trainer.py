@@ -265,6 +265,11 @@ def _run_recipe(recipe, overrides, variant, staged, weights, time_budget):
         # The staged start is for training from scratch: from weights, its
         # first stage would drop their occlusion estimators.
         staged = recipe.staged and variant == "full" and weights is None
+    if recipe.loss == SELF_SUPERVISED_LOSS and weights is not None:
+        # The search term is for a start from scratch: a trained model already
+        # matches better than the block matcher, and adapting one with the term
+        # lost more than it gained (docs/self-supervised.md).
+        recipe = dataclasses.replace(recipe, search_weight=0.0)
     if staged and variant != "full":
         raise PWOC3DError(f"a staged start ends with the 'full' variant; got variant {variant!r}")
     if staged and recipe.epochs < 2:
@@ -432,7 +437,8 @@ def _model_class(run, variant):
             f"the self-supervised loss needs SelfSupervisedPWOC3D: run it on one host"
         )
     visibility = run.recipe.visibility if variant == "full" else "geometric"
-    loss = SelfSupervisedLoss(visibility=visibility, search_level=run.recipe.search_level)
+    loss = SelfSupervisedLoss(visibility=visibility, search_weight=run.recipe.search_weight,
+                              search_level=run.recipe.search_level)
     return functools.partial(SelfSupervisedPWOC3D, loss=loss)
 
 

@@ -128,6 +128,16 @@ def test_no_ground_truth_reaches_the_pipeline_or_the_loss(tmp_path, monkeypatch)
     assert all(np.isfinite(w).all() for w in report.model.get_weights())
 
 
+def test_a_run_from_weights_leaves_the_search_term_out(tmp_path):
+    weights = str(tmp_path / "start.weights.h5")
+    PWOC3D(small_config("full")).save_weights(weights)
+    recipe = get_recipe("self-supervised-synthetic", frame_size=(64, 64), synthetic_size=(2, 1), steps_per_epoch=1)
+    report = train(recipe=recipe, output_dir=str(tmp_path / "run"), width=SMALL_WIDTH, epochs=1, verbose=0,
+                   weights=weights, run_eagerly=FEW_STEPS_EAGERLY, evaluate=False)
+    assert report.model.self_supervised_loss.search_weight == 0.0
+    assert recipe.search_weight == 1.0
+
+
 def test_the_self_supervised_loss_needs_its_model_and_takes_no_ground_truth_options():
     recipe = get_recipe("self-supervised-synthetic")
     with pytest.raises(Exception, match="SelfSupervisedPWOC3D"):
@@ -136,6 +146,8 @@ def test_the_self_supervised_loss_needs_its_model_and_takes_no_ground_truth_opti
         dataclasses.replace(recipe, occlusion_loss_weight=1.0)
     with pytest.raises(Exception, match="unknown visibility"):
         dataclasses.replace(recipe, visibility="oracle")
+    with pytest.raises(Exception, match="search_weight must be >= 0"):
+        dataclasses.replace(recipe, search_weight=-1.0)
     with pytest.raises(Exception, match="search_level must be a pyramid level in 1..6, got 0"):
         dataclasses.replace(recipe, search_level=0)
     with pytest.raises(ValueError, match="search_level must be in 1..6, got 7"):
