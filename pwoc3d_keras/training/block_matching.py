@@ -55,26 +55,39 @@ def best_offsets(costs, offsets, window=AGGREGATION_WINDOW):
 
     The costs are first averaged over a `window` x `window` neighbourhood (a
     block matcher's aggregation). The least one is refined along each axis by
-    the parabola through it and its two neighbours in that axis, a shift of at
-    most half a pixel; at the edge of the search it is not refined.
+    the parabola through it and its two neighbours in that axis,
+
+        shift = (c_before - c_after) / (2 (c_before - 2 c_least + c_after)),  clipped to [-1/2, 1/2],
+
+    and not refined where a neighbour is not searched or the parabola is not convex.
     """
     costs = ops.average_pool(costs, window, strides=1, padding="same")
-    table = np.asarray(offsets, dtype="float32")
-    index = {tuple(int(v) for v in offset): k for k, offset in enumerate(table)}
+    table = np.asarray(offsets, dtype="int64")
     best = ops.argmin(costs, axis=-1)[..., None]
-    centre = ops.take_along_axis(costs, best, axis=-1)[..., 0]
+    least = _cost_at(costs, np.arange(len(table)), best)
     refined = []
     for axis in (0, 1):
-        step = np.eye(2, dtype=int)[axis]
-        before = np.array([index.get(tuple(o - step), -1) for o in table.astype(int)])
-        after = np.array([index.get(tuple(o + step), -1) for o in table.astype(int)])
-        inside = ops.take(ops.convert_to_tensor((before >= 0) & (after >= 0)), best[..., 0])
-        low = ops.take_along_axis(costs, ops.take(ops.convert_to_tensor(np.maximum(before, 0)), best), axis=-1)[..., 0]
-        high = ops.take_along_axis(costs, ops.take(ops.convert_to_tensor(np.maximum(after, 0)), best), axis=-1)[..., 0]
-        curvature = low - 2.0 * centre + high
-        shift = ops.where(inside & (curvature > 1e-6), (low - high) / (2.0 * ops.maximum(curvature, 1e-6)), 0.0)
-        refined.append(ops.take(ops.convert_to_tensor(table[:, axis]), best[..., 0]) + ops.clip(shift, -0.5, 0.5))
+        before, after = (_neighbour_indices(table, axis, step) for step in (-1, 1))
+        c_before, c_after = _cost_at(costs, before, best), _cost_at(costs, after, best)
+        curvature = c_before - 2.0 * least + c_after
+        refinable = ops.take(ops.convert_to_tensor((before >= 0) & (after >= 0)), best[..., 0]) & (curvature > 1e-6)
+        shift = ops.where(refinable, (c_before - c_after) / (2.0 * ops.maximum(curvature, 1e-6)), 0.0)
+        whole = ops.take(ops.convert_to_tensor(table[:, axis].astype("float32")), best[..., 0])
+        refined.append(whole + ops.clip(shift, -0.5, 0.5))
     return ops.stack(refined, axis=-1)
+
+
+def _neighbour_indices(table, axis, step):
+    """For each offset of `table` (K, 2), the index of the offset `step` away along `axis`, or -1 if not searched."""
+    index = {tuple(offset): k for k, offset in enumerate(table.tolist())}
+    moved = table + step * np.eye(2, dtype=table.dtype)[axis]
+    return np.array([index.get(tuple(offset), -1) for offset in moved.tolist()])
+
+
+def _cost_at(costs, indices, best):
+    """costs[..., indices[best]]: (batch, height, width), the cost of each pixel's `indices` entry of its best."""
+    chosen = ops.take(ops.convert_to_tensor(np.maximum(indices, 0)), best)
+    return ops.take_along_axis(costs, chosen, axis=-1)[..., 0]
 
 
 def match(reference, view, offsets, start=None):
@@ -106,6 +119,7 @@ def search_target(images, coarse_level=COARSE_LEVEL):
     `images`: the model's input dict, (batch, H, W, 3) each; `coarse_level`:
     the level of the exhaustive search, whose ranges are in its pixels.
     """
+    # A pixel of left t at disparity d is d pixels to the left in the right image.
     stereo_offsets = [(0, -d) for d in range(DISPARITY_RANGE + 1)]
     search = {"stereo_t0": stereo_offsets, "flow": displacements(FLOW_RANGE, 2), "stereo_t1": stereo_offsets}
     pairs = {"stereo_t0": ("left_t0", "right_t0"), "flow": ("left_t0", "left_t1"), "stereo_t1": ("left_t1", "right_t1")}

@@ -111,9 +111,9 @@ class SelfSupervisedLoss:
         for key, level, weight in zip(MULTISCALE_KEYS, PYRAMID_LEVELS, self.level_weights):
             if weight == 0.0:
                 continue
-            total = total + weight * ops.mean(self.level_loss(
-                images, outputs[key], level, _block_average(masks, level - 2), _block_average(target, level - FINE_LEVEL)
-            ))
+            level_masks = _block_average(masks, level - 2)
+            level_target = _block_average(target, level - FINE_LEVEL)
+            total = total + weight * ops.mean(self.level_loss(images, outputs[key], level, level_masks, level_target))
         return total
 
     def level_loss(self, images, estimate, level, masks=None, target=None):
