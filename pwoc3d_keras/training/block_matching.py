@@ -90,16 +90,17 @@ def _cost_at(costs, indices, best):
     return ops.take_along_axis(costs, chosen, axis=-1)[..., 0]
 
 
-def match(reference, view, offsets, start=None):
-    """The offset (dy, dx) of each pixel of `reference` in `view`, in pixels: (batch, height, width, 2).
+def match(signature, view, offsets, start=None):
+    """The offset (dy, dx) of each pixel of a reference image in `view`, in pixels: (batch, height, width, 2).
 
-    `reference`, `view`: (batch, height, width, 3) images; `offsets`: the
-    integer offsets searched. With `start` (batch, height, width, 2), the view
-    is first warped by it and the offsets are searched around it.
+    `signature`: the reference's census signature (`census_transform`);
+    `view`: (batch, height, width, 3); `offsets`: the integer offsets searched.
+    With `start` (batch, height, width, 2), the view is first warped by it and
+    the offsets are searched around it.
     """
     if start is not None:
         view = bilinear_warp(view, start[..., 1], start[..., 0])
-    found = best_offsets(census_costs(census_transform(reference), census_transform(view), offsets), offsets)
+    found = best_offsets(census_costs(signature, census_transform(view), offsets), offsets)
     return found if start is None else start + found
 
 
@@ -130,11 +131,13 @@ def search_target(images, coarse_level=COARSE_LEVEL):
     for level in range(coarse_level, FINE_LEVEL - 1, -1):
         pyramid = {key: level_image(ops.cast(images[key], "float32"), level) for key in IMAGE_KEYS}
         size = ops.shape(pyramid["left_t0"])[1:3]
+        # left t is the reference of two searches: its signature is computed once.
+        signatures = {key: census_transform(pyramid[key]) for key in ("left_t0", "left_t1")}
         for name, (reference, view) in pairs.items():
             if level == coarse_level:
-                found[name] = match(pyramid[reference], pyramid[view], search[name])
+                found[name] = match(signatures[reference], pyramid[view], search[name])
             else:
-                found[name] = match(pyramid[reference], pyramid[view], refine[name], _finer(found[name], size))
+                found[name] = match(signatures[reference], pyramid[view], refine[name], _finer(found[name], size))
     u, v = found["flow"][..., 1], found["flow"][..., 0]
     d1 = bilinear_warp(-found["stereo_t1"][..., 1:], u, v)[..., 0]
     target = ops.stack([u, v, -found["stereo_t0"][..., 1], d1], axis=-1)

@@ -89,4 +89,3 @@ def edge_aware_smoothness(field, image):
         return ops.sum(weighted, axis=(1, 2, 3)) / count
 
     return term(2) + term(1)
-
