@@ -31,6 +31,9 @@ DISPARITY_RANGE = 10
 REFINE_RANGE = 2
 # Side of the window the costs are averaged over.
 AGGREGATION_WINDOW = 5
+# How far (in FINE_LEVEL pixels) a match and the match back may disagree for the
+# pixel to count as seen in both images (`consistent`).
+CONSISTENCY_TOLERANCE = 1.0
 
 
 def census_costs(signature, view_signature, offsets):
@@ -104,41 +107,90 @@ def match(signature, view, offsets, start=None):
     return found if start is None else start + found
 
 
+def consistent(forward, backward, tolerance):
+    """1 where a match and the match back agree, else 0: (batch, height, width).
+
+    `forward`: (batch, height, width, 2) offsets (dy, dx) of each pixel of a
+    reference image in a view; `backward`: the offsets of the view's pixels in
+    the reference. A pixel is consistent if its match lands inside the view
+    and the view's match there comes back to it (the left-right check of
+    stereo matching, the forward-backward check of optical flow):
+
+        |forward(x) + backward(x + forward(x))| <= tolerance    (pixels)
+
+    A pixel hidden in the view has no true match there: its match lands on
+    whatever hides it, whose own match points elsewhere.
+    """
+    returned = bilinear_warp(backward, forward[..., 1], forward[..., 0])
+    error = ops.sqrt(ops.sum(ops.square(forward + returned), axis=-1))
+    shape = ops.shape(forward)
+    x = ops.arange(shape[2], dtype=forward.dtype)[None, None, :] + forward[..., 1]
+    y = ops.arange(shape[1], dtype=forward.dtype)[None, :, None] + forward[..., 0]
+    inside = (x >= 0) & (x <= ops.cast(shape[2] - 1, x.dtype)) & (y >= 0) & (y <= ops.cast(shape[1] - 1, y.dtype))
+    return ops.cast(inside & (error <= tolerance), forward.dtype)
+
+
 def _finer(offset, size):
     """An offset field (batch, h, w, 2) in pixels of its level, on the grid of the level below, in its pixels."""
     return resize_bilinear(offset, size) * 2.0
 
 
-def search_target(images, coarse_level=COARSE_LEVEL):
-    """Where block matching puts each pixel of left t: (batch, h, w, 4) u, v, d0, d1 at FINE_LEVEL.
+def _searches():
+    """Each search of `search_target`: name -> (reference, view, coarse offsets, refinement offsets).
 
-    In full-resolution pixels / 20 (the network's estimates), without gradient.
-    d0 is the stereo match of left t in right t, (u, v) the match in left t+1,
-    and d1 the stereo match at t + 1 of left t+1's pixel where the flow takes
-    it (left t+1 in right t+1, read at (x + u, y + v)).
+    The "_back" searches match the view in the reference, for `consistent`.
+    """
+    # A pixel of left t at disparity d is d pixels to the left in the right image.
+    leftwards = [(0, -d) for d in range(DISPARITY_RANGE + 1)]
+    rightwards = [(0, d) for d in range(DISPARITY_RANGE + 1)]
+    flow = displacements(FLOW_RANGE, 2)
+    refine_stereo = [(0, d) for d in range(-REFINE_RANGE, REFINE_RANGE + 1)]
+    refine_flow = displacements(REFINE_RANGE, 2)
+    return {
+        "stereo_t0": ("left_t0", "right_t0", leftwards, refine_stereo),
+        "stereo_t0_back": ("right_t0", "left_t0", rightwards, refine_stereo),
+        "flow": ("left_t0", "left_t1", flow, refine_flow),
+        "flow_back": ("left_t1", "left_t0", flow, refine_flow),
+        "stereo_t1": ("left_t1", "right_t1", leftwards, refine_stereo),
+        "stereo_t1_back": ("right_t1", "left_t1", rightwards, refine_stereo),
+    }
+
+
+def search_target(images, coarse_level=COARSE_LEVEL, tolerance=CONSISTENCY_TOLERANCE):
+    """Where block matching puts each pixel of left t, and where it is sure: two (batch, h, w, 4) at FINE_LEVEL.
+
+    The target holds u, v, d0, d1 in full-resolution pixels / 20 (the
+    network's estimates), without gradient. d0 is the stereo match of left t
+    in right t, (u, v) the match in left t+1, and d1 the stereo match at t + 1
+    of left t+1's pixel where the flow takes it (left t+1 in right t+1, read
+    at (x + u, y + v)).
+
+    The confidence is 1 where the match passes `consistent` with `tolerance`
+    pixels of FINE_LEVEL and 0 elsewhere: the left-right check at t for d0,
+    the forward-backward check for u and v, and for d1 both the flow's check
+    and the left-right check at t + 1 where the flow lands. Most pixels that
+    fail are hidden in a view, where no match is right.
 
     `images`: the model's input dict, (batch, H, W, 3) each; `coarse_level`:
     the level of the exhaustive search, whose ranges are in its pixels.
     """
-    # A pixel of left t at disparity d is d pixels to the left in the right image.
-    stereo_offsets = [(0, -d) for d in range(DISPARITY_RANGE + 1)]
-    search = {"stereo_t0": stereo_offsets, "flow": displacements(FLOW_RANGE, 2), "stereo_t1": stereo_offsets}
-    pairs = {"stereo_t0": ("left_t0", "right_t0"), "flow": ("left_t0", "left_t1"), "stereo_t1": ("left_t1", "right_t1")}
-    refine = {"stereo_t0": [(0, d) for d in range(-REFINE_RANGE, REFINE_RANGE + 1)],
-              "flow": displacements(REFINE_RANGE, 2)}
-    refine["stereo_t1"] = refine["stereo_t0"]
+    searches = _searches()
     found = {}
     for level in range(coarse_level, FINE_LEVEL - 1, -1):
         pyramid = {key: level_image(ops.cast(images[key], "float32"), level) for key in IMAGE_KEYS}
         size = ops.shape(pyramid["left_t0"])[1:3]
-        # left t is the reference of two searches: its signature is computed once.
-        signatures = {key: census_transform(pyramid[key]) for key in ("left_t0", "left_t1")}
-        for name, (reference, view) in pairs.items():
+        # Each image is the reference of one or two searches: its signature is computed once.
+        signatures = {key: census_transform(image) for key, image in pyramid.items()}
+        for name, (reference, view, offsets, refinement) in searches.items():
             if level == coarse_level:
-                found[name] = match(signatures[reference], pyramid[view], search[name])
+                found[name] = match(signatures[reference], pyramid[view], offsets)
             else:
-                found[name] = match(signatures[reference], pyramid[view], refine[name], _finer(found[name], size))
+                found[name] = match(signatures[reference], pyramid[view], refinement, _finer(found[name], size))
+    checked = {name: consistent(found[name], found[f"{name}_back"], tolerance)
+               for name in ("stereo_t0", "flow", "stereo_t1")}
     u, v = found["flow"][..., 1], found["flow"][..., 0]
-    d1 = bilinear_warp(-found["stereo_t1"][..., 1:], u, v)[..., 0]
-    target = ops.stack([u, v, -found["stereo_t0"][..., 1], d1], axis=-1)
-    return ops.stop_gradient(target * (2.0**FINE_LEVEL / ESTIMATE_SCALE))
+    at_t1 = bilinear_warp(ops.stack([-found["stereo_t1"][..., 1], checked["stereo_t1"]], axis=-1), u, v)
+    d1_sure = checked["flow"] * ops.cast(at_t1[..., 1] > 0.5, "float32")
+    target = ops.stack([u, v, -found["stereo_t0"][..., 1], at_t1[..., 0]], axis=-1)
+    confidence = ops.stack([checked["flow"], checked["flow"], checked["stereo_t0"], d1_sure], axis=-1)
+    return ops.stop_gradient(target * (2.0**FINE_LEVEL / ESTIMATE_SCALE)), ops.stop_gradient(confidence)

@@ -59,14 +59,18 @@ class SelfSupervisedLoss:
         V_k     = visibility of left t's pixels in view k (0 or 1, or the soft mask)
         P_l     = mean over k of  sum(V_k rho_k) / sum(V_k)                (batch,)
         S_l     = edge_aware_smoothness(E_l * 20 / 2**l, I_left_t0)        (batch,)
-        M_l     = mean |E_l - T_l| * 20 / 2**l                              (batch,)
+        M_l     = sum(C_l |E_l - T_l|) / sum(C_l) * 20 / 2**l                (batch,)
 
         loss    = mean over the batch of  sum over l of w_l (P_l + lambda S_l + mu M_l)
 
     with w = `level_weights`, lambda = `smoothness_weight`, mu =
     `search_weight`, and T_l the block matcher's match
     (`block_matching.search_target`, exhaustive at level `search_level`,
-    refined down to level 1) averaged to level l, without gradient. V_k is a weight
+    refined down to level 1) where it is sure, without gradient: with C its
+    confidence (1 where the match passes the left-right or forward-backward
+    check, per channel), T_l = avg(C T) / avg(C) and C_l = avg(C), averaged
+    over the 2**(l - 1) blocks of level l. Pixels hidden in a view, where
+    every match is wrong, are left to P_l and S_l. V_k is a weight
     without gradient: `visibility="geometric"` takes `projected_visibility` of
     the pixel's landing point and disparity in view k (d0 for right t, d1 at
     t+1); "network" the model's `PRED_OCCLUSION` channel of view k, averaged over
@@ -106,21 +110,30 @@ class SelfSupervisedLoss:
                     "(use visibility='geometric')"
                 )
             masks = ops.stop_gradient(ops.cast(outputs[PRED_OCCLUSION], "float32"))
-        target = search_target(images, self.search_level) if self.search_weight else None
+        target = confidence = None
+        if self.search_weight:
+            target, confidence = search_target(images, self.search_level)
         total = 0.0
         for key, level, weight in zip(MULTISCALE_KEYS, PYRAMID_LEVELS, self.level_weights):
             if weight == 0.0:
                 continue
             level_masks = _block_average(masks, level - 2)
-            level_target = _block_average(target, level - FINE_LEVEL)
-            total = total + weight * ops.mean(self.level_loss(images, outputs[key], level, level_masks, level_target))
+            level_target = level_confidence = None
+            if target is not None:
+                # The mean of the sure matches in each block, and the share of them.
+                level_confidence = _block_average(confidence, level - FINE_LEVEL)
+                level_target = (_block_average(target * confidence, level - FINE_LEVEL)
+                                / ops.maximum(level_confidence, _EPSILON))
+            level_loss = self.level_loss(images, outputs[key], level, level_masks, level_target, level_confidence)
+            total = total + weight * ops.mean(level_loss)
         return total
 
-    def level_loss(self, images, estimate, level, masks=None, target=None):
+    def level_loss(self, images, estimate, level, masks=None, target=None, confidence=None):
         """P_l + lambda S_l + mu M_l of one level: (batch,).
 
         `masks`: the level's (batch, h, w, 3) visibility, or None (geometric);
-        `target`: the search target on the level's grid, or None (no search term).
+        `target`: the search target on the level's grid, or None (no search term);
+        `confidence`: its weight per pixel and channel C_l, or None (1 everywhere).
         """
         estimate = ops.cast(estimate, "float32")
         to_pixels = ESTIMATE_SCALE / 2.0**level
@@ -130,7 +143,11 @@ class SelfSupervisedLoss:
         smoothness = edge_aware_smoothness(estimate * to_pixels, pyramid["left_t0"])
         loss = photometric + self.smoothness_weight * smoothness
         if target is not None:
-            loss = loss + self.search_weight * ops.mean(ops.abs(estimate - target), axis=(1, 2, 3)) * to_pixels
+            if confidence is None:
+                confidence = ops.ones_like(target)
+            deviation = ops.sum(confidence * ops.abs(estimate - target), axis=(1, 2, 3))
+            search = deviation / (ops.sum(confidence, axis=(1, 2, 3)) + _EPSILON)
+            loss = loss + self.search_weight * search * to_pixels
         return loss
 
     def view_errors(self, pyramid, estimate, level, masks=None):

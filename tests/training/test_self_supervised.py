@@ -49,6 +49,25 @@ def test_the_true_motion_explains_the_images_better_than_none_or_half_of_it():
         assert totals["truth"] < 0.7 * totals["zero"], totals
 
 
+def test_the_search_term_counts_only_the_sure_matches():
+    scene = SyntheticScenes(1, 64, 128, seed=3)[0]
+    estimate = ops.convert_to_tensor(_pyramid_outputs(scene[GT_SCENE_FLOW][None])[MULTISCALE_KEYS[-1]])
+    loss = SelfSupervisedLoss()
+    target = np.array(ops.convert_to_numpy(estimate))
+    confidence = np.ones_like(target)
+    base = float(ops.convert_to_numpy(loss.level_loss(_images(scene), estimate, 2, target=target)[0]))
+    # A target 1 px (at level 2) off in the left half: counted where sure, ignored where not.
+    target[:, :, :16] += 2.0**2 / 20.0
+    off = float(ops.convert_to_numpy(loss.level_loss(_images(scene), estimate, 2, target=target,
+                                                     confidence=confidence)[0]))
+    confidence[:, :, :16] = 0.0
+    unsure = float(ops.convert_to_numpy(loss.level_loss(_images(scene), estimate, 2, target=target,
+                                                        confidence=confidence)[0]))
+    # The mean deviation over all pixels and channels: half of them 1 px off.
+    np.testing.assert_allclose(off - base, 0.5, rtol=1e-4)
+    np.testing.assert_allclose(unsure, base, rtol=1e-5)
+
+
 def test_network_visibility_reads_the_masks_and_needs_them():
     scene = SyntheticScenes(1, 64, 128, seed=3)[0]
     outputs = _pyramid_outputs(scene[GT_SCENE_FLOW][None] * 0.5)
