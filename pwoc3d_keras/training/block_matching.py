@@ -6,8 +6,10 @@ photometric error's gradient, which only sees a pixel or two around the
 estimate; on fine textures that is not enough to find a motion of ten pixels
 from the mean estimate a new network starts from. A search sees the whole
 range: the census distance (`photometric.census_transform`) at every integer
-offset, averaged over a window, and its least value, coarse to fine.
-docs/self-supervised.md has the figures.
+offset, averaged over a window, and its least value, coarse to fine. Each
+search also runs back, from the view to the reference, and a match counts
+only where the match back returns to it (`consistent`): a pixel hidden in a
+view has no right match there. docs/self-supervised.md has the figures.
 """
 
 import numpy as np
