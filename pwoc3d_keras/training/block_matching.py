@@ -95,18 +95,16 @@ def _cost_at(costs, indices, best):
     return ops.take_along_axis(costs, chosen, axis=-1)[..., 0]
 
 
-def match(signature, view, offsets, start=None):
-    """The offset (dy, dx) of each pixel of a reference image in `view`, in pixels: (batch, height, width, 2).
+def refine(signature, view, offsets, start):
+    """The offset (dy, dx) of each pixel of a reference image in `view`, searched near `start`: (batch, h, w, 2).
 
     `signature`: the reference's census signature (`census_transform`);
-    `view`: (batch, height, width, 3); `offsets`: the integer offsets searched.
-    With `start` (batch, height, width, 2), the view is first warped by it and
-    the offsets are searched around it.
+    `view`: (batch, height, width, 3); `start`: (batch, height, width, 2), the
+    offsets found so far. The view is warped by `start` and `offsets` (integer)
+    are searched around it.
     """
-    if start is not None:
-        view = bilinear_warp(view, start[..., 1], start[..., 0])
-    found = best_offsets(census_costs(signature, census_transform(view), offsets), offsets)
-    return found if start is None else start + found
+    warped = bilinear_warp(view, start[..., 1], start[..., 0])
+    return start + best_offsets(census_costs(signature, census_transform(warped), offsets), offsets)
 
 
 def consistent(forward, backward, tolerance):
@@ -181,13 +179,15 @@ def search_target(images, coarse_level=COARSE_LEVEL, tolerance=CONSISTENCY_TOLER
     for level in range(coarse_level, FINE_LEVEL - 1, -1):
         pyramid = {key: level_image(ops.cast(images[key], "float32"), level) for key in IMAGE_KEYS}
         size = ops.shape(pyramid["left_t0"])[1:3]
-        # Each image is the reference of one or two searches: its signature is computed once.
+        # Each image is the reference of one or two searches and, unwarped, the view of
+        # others at the coarse level: its signature is computed once.
         signatures = {key: census_transform(image) for key, image in pyramid.items()}
         for name, (reference, view, offsets, refinement) in searches.items():
             if level == coarse_level:
-                found[name] = match(signatures[reference], pyramid[view], offsets)
+                costs = census_costs(signatures[reference], signatures[view], offsets)
+                found[name] = best_offsets(costs, offsets)
             else:
-                found[name] = match(signatures[reference], pyramid[view], refinement, _finer(found[name], size))
+                found[name] = refine(signatures[reference], pyramid[view], refinement, _finer(found[name], size))
     checked = {name: consistent(found[name], found[f"{name}_back"], tolerance)
                for name in ("stereo_t0", "flow", "stereo_t1")}
     u, v = found["flow"][..., 1], found["flow"][..., 0]
