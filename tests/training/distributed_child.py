@@ -54,6 +54,8 @@ from pwoc3d_keras.training.trainer import build_datasets, train  # noqa: E402
 
 # 128 px wide: the OpenCV baseline of the final table searches 64 disparities.
 TINY_SCENES = {"frame_size": (64, 128), "synthetic_size": (8, 4)}
+# SGD steps on one device before the comparison's start (see `compare`).
+WARM_UP_STEPS = 3
 
 
 def _weights(model):
@@ -70,10 +72,12 @@ def compare(distribute, folder):
     # that run's shuffled order. SGD, not the recipe's Adam: Adam divides each
     # gradient by its own size, so a weight whose gradient is at rounding level
     # moves by +-lr on either run and a bound on the weights tests nothing.
-    # A fixed initialisation and a rate of 0.01: at 0.05 some random
-    # initialisations came close to diverging within the three steps (one
-    # went to NaN), which amplified the two runs' rounding differences past
-    # the bound; seeded at 0.01 they stay near 1e-6 for seeds 0 and 1.
+    # The runs start from a fixed initialisation after three SGD steps on one
+    # device (WARM_UP_STEPS): the first steps from a random initialisation are
+    # large and amplify the runs' rounding differences. From the
+    # initialisation itself, two replicas and one device parted by 1.7e-2 of a
+    # weight on JAX and 1.2e-2 on PyTorch (an AMD EPYC); after one step
+    # 4.7e-4 on JAX, after three 5.6e-7 on JAX and 9.0e-7 on PyTorch.
     # MultiWorkerMirroredStrategy must exist before TensorFlow's first
     # operation; PyTorch's process group starts after the one-device run, so
     # that Keras does not wrap that run in DistributedDataParallel.
@@ -81,8 +85,16 @@ def compare(distribute, folder):
     recipe = recipes.get_recipe("synthetic", frame_size=(64, 64), synthetic_size=(2, 2), batch_size=2,
                                 crop_size=None, augment=False, vertical_flip=False, temporal_flip=False)
     train_source, val_source = recipe_sources(recipe, None, seed=0)
+
+    def fit(model, replicas, steps):
+        losses, loss_weights = multiscale_loss(recipe.loss, recipe.loss_weights)
+        model.compile(optimizer=keras.optimizers.SGD(0.01), loss=losses, loss_weights=loss_weights)
+        batches, _ = build_datasets(recipe, train_source, val_source, list(model.output), 0, replicas)
+        model.fit(batches, epochs=1, steps_per_epoch=steps, verbose=0)
+        return _weights(model)
+
     keras.utils.set_random_seed(0)
-    start = _weights(PWOC3D(PWOC3DConfig(variant="basic")))
+    start = fit(PWOC3D(PWOC3DConfig(variant="basic")), 1, WARM_UP_STEPS)
     trained = {}
     for key, name in (("one", "none"), ("many", distribute)):
         distribution = distributions.get(key) or make_distribution(name)
@@ -90,12 +102,7 @@ def compare(distribute, folder):
         with distribution.scope():
             model = distribution.model_class(PWOC3DConfig(variant="basic"))
             model.set_weights(list(start.values()))
-            losses, loss_weights = multiscale_loss(recipe.loss, recipe.loss_weights)
-            model.compile(optimizer=keras.optimizers.SGD(0.01), loss=losses, loss_weights=loss_weights)
-            batches, _ = build_datasets(recipe, train_source, val_source, list(model.output), 0,
-                                        distribution.replicas)
-            model.fit(batches, epochs=1, steps_per_epoch=3, verbose=0)
-        trained[key] = _weights(model)
+            trained[key] = fit(model, replicas, 3)
     one, many = trained["one"], trained["many"]
 
     def relative(a, b):

@@ -28,10 +28,10 @@ from pwoc3d_keras.training.recipes import get_recipe
 from pwoc3d_keras.training.trainer import train
 
 CHILD = os.path.join(os.path.dirname(__file__), "distributed_child.py")
-# Of each weight's largest |value|, after three seeded SGD steps at 0.01
-# (distributed_child.py). Measured worst: 1.1e-6 (TensorFlow, two logical
-# CPUs), 1.3e-6 to 1.8e-6 (JAX, two host devices) and 3.0e-6 (PyTorch, two
-# processes); the median weight differs by 7e-8 (docs/distributed.md).
+# Of each weight's largest |value|, after three seeded SGD steps at 0.01 from a
+# warmed-up start (distributed_child.py). Measured worst on a 2-core AMD EPYC:
+# 8.1e-7 (TensorFlow, two logical CPUs), 5.6e-7 to 8.2e-7 (JAX, two host
+# devices), 9.0e-7 (PyTorch, two processes); docs/distributed.md.
 SAME_WEIGHTS = 1e-3
 # Each engine on two devices of this CPU: two logical TensorFlow CPUs, two XLA host devices,
 # two PyTorch processes (DistributedDataParallel over gloo, one CPU device each), two
