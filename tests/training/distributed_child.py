@@ -48,8 +48,9 @@ from pwoc3d_keras.models import PWOC3D, PWOC3DConfig  # noqa: E402
 from pwoc3d_keras.training import recipes  # noqa: E402
 from pwoc3d_keras.training.distribution import make_distribution  # noqa: E402
 from pwoc3d_keras.training.losses import multiscale_loss  # noqa: E402
+from pwoc3d_keras.training.pipeline import make_dataset  # noqa: E402
 from pwoc3d_keras.training.sources import recipe_sources  # noqa: E402
-from pwoc3d_keras.training.trainer import build_datasets, train  # noqa: E402
+from pwoc3d_keras.training.trainer import train  # noqa: E402
 
 
 # 128 px wide: the OpenCV baseline of the final table searches 64 disparities.
@@ -66,10 +67,12 @@ def _weights(model):
 
 def compare(distribute, folder):
     """Three SGD steps of the basic variant on one device and under `distribute`, from the same weights."""
-    # Two training scenes, batch 2, no crops or augmentation: every batch holds
-    # both scenes, so both runs see the same batches although Keras' TensorFlow
-    # trainer draws one batch under a strategy to build the model, which shifts
-    # that run's shuffled order. SGD, not the recipe's Adam: Adam divides each
+    # Two training scenes in a fixed order, batch 2, no crops or augmentation:
+    # every batch holds both, so both runs see the same batches although Keras'
+    # TensorFlow trainer draws one batch under a strategy to build the model,
+    # and each replica always gets the same scene. (Shuffled as the trainer
+    # shuffles, the multi-worker run parted from one device by about a whole
+    # step in 3 of 13 runs.) SGD, not the recipe's Adam: Adam divides each
     # gradient by its own size, so a weight whose gradient is at rounding level
     # moves by +-lr on either run and a bound on the weights tests nothing.
     # The runs start from a fixed initialisation after three SGD steps on one
@@ -84,17 +87,18 @@ def compare(distribute, folder):
     distributions = {"many": make_distribution(distribute)} if distribute == "multi-worker" else {}
     recipe = recipes.get_recipe("synthetic", frame_size=(64, 64), synthetic_size=(2, 2), batch_size=2,
                                 crop_size=None, augment=False, vertical_flip=False, temporal_flip=False)
-    train_source, val_source = recipe_sources(recipe, None, seed=0)
+    train_source, _ = recipe_sources(recipe, None, seed=0)
 
-    def fit(model, replicas, steps):
+    def fit(model, steps):
         losses, loss_weights = multiscale_loss(recipe.loss, recipe.loss_weights)
         model.compile(optimizer=keras.optimizers.SGD(0.01), loss=losses, loss_weights=loss_weights)
-        batches, _ = build_datasets(recipe, train_source, val_source, list(model.output), 0, replicas)
+        batches = make_dataset(train_source, batch_size=recipe.batch_size, repeat=True,
+                               output_keys=list(model.output))
         model.fit(batches, epochs=1, steps_per_epoch=steps, verbose=0)
         return _weights(model)
 
     keras.utils.set_random_seed(0)
-    start = fit(PWOC3D(PWOC3DConfig(variant="basic")), 1, WARM_UP_STEPS)
+    start = fit(PWOC3D(PWOC3DConfig(variant="basic")), WARM_UP_STEPS)
     trained = {}
     for key, name in (("one", "none"), ("many", distribute)):
         distribution = distributions.get(key) or make_distribution(name)
@@ -102,7 +106,7 @@ def compare(distribute, folder):
         with distribution.scope():
             model = distribution.model_class(PWOC3DConfig(variant="basic"))
             model.set_weights(list(start.values()))
-            trained[key] = fit(model, replicas, 3)
+            trained[key] = fit(model, 3)
     one, many = trained["one"], trained["many"]
 
     def relative(a, b):
