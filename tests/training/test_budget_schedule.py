@@ -123,24 +123,29 @@ def _log(folder):
         return list(csv.DictReader(f))
 
 
-def test_a_staged_run_following_its_budget_switches_at_its_share_and_ends_at_the_final_rate(tmp_path):
+def test_a_staged_run_following_its_budget_switches_at_its_share_and_the_full_model_goes_on_down_its_rate(
+        tmp_path, monkeypatch):
+    # The fake clock makes every step 5 s of the 25-s budget, whatever this
+    # machine's speed: on the wall clock a slow compile left the schedule so
+    # few seconds that a step overshot the first stage's share.
+    clock = _Clock(step=5.0)
+    monkeypatch.setattr(budget_schedule.time, "monotonic", clock)
+    steps = _Steps(clock)
     recipe = get_recipe("synthetic", frame_size=(64, 64), synthetic_size=(4, 1), steps_per_epoch=2)
     report = train(recipe=recipe, output_dir=str(tmp_path), variant="full", width=SMALL_WIDTH, time_budget=25.0,
-                   verbose=0, run_eagerly=FEW_STEPS_EAGERLY, evaluate=False)
+                   verbose=0, run_eagerly=FEW_STEPS_EAGERLY, evaluate=False, callbacks=[steps])
     first, second = _log(tmp_path / STAGE_ONE_FOLDER), _log(tmp_path)
     assert report.model.pwoc3d_config.variant == "full"
-    shares = [float(row[SHARE_LOG]) for row in first + second]
-    assert shares == sorted(shares)
-    # A step is a few per cent of this budget: the first stage ends at the
-    # step that reaches its share.
-    assert recipe.stage_one_time_share <= float(first[-1][SHARE_LOG]) < 0.9
-    assert shares[-1] == 1.0
-    # The epochs go on where the first stage's end, and the second stage's
-    # rate goes on down the cosine from there (where it ends: the tests with a
-    # fake clock above; at this budget the second stage may be a single step).
+    # The schedule runs from the end of the first step, so the share after
+    # step k is (k - 1) / 5; the first stage (share 0.75) ends after step 5
+    # at 0.8, and the full model trains on from there to the end of the budget.
+    assert recipe.stage_one_time_share == 0.75
+    assert [float(row[SHARE_LOG]) for row in first] == [0.2, 0.6, 0.8]
+    assert [float(row[SHARE_LOG]) for row in second] == [1.0]
+    expected = [recipe.rate_at(0.0)] + [recipe.rate_at(k / 5) for k in range(5)]
+    np.testing.assert_allclose(steps.rates, expected, rtol=1e-6)
+    # The epochs go on where the first stage's end.
     assert int(second[0]["epoch"]) == int(first[-1]["epoch"]) + 1
-    rate = float(keras.ops.convert_to_numpy(report.model.optimizer.learning_rate))
-    assert recipe.learning_rates[1] <= rate <= recipe.rate_at(float(first[-1][SHARE_LOG])) * (1 + 1e-6)
 
 
 class _CrashAfterFirstEpoch(keras.callbacks.Callback):
@@ -148,17 +153,21 @@ class _CrashAfterFirstEpoch(keras.callbacks.Callback):
         raise RuntimeError("simulated crash")
 
 
-def test_a_run_resumed_after_a_crash_goes_on_from_the_share_it_had_backed_up(tmp_path):
+def test_a_run_resumed_after_a_crash_goes_on_from_the_share_it_had_backed_up(tmp_path, monkeypatch):
     from pwoc3d_keras.training.distribution import make_distribution
     from pwoc3d_keras.training.trainer import _budget_schedule
 
+    clock = _Clock(step=1.0)
+    monkeypatch.setattr(budget_schedule.time, "monotonic", clock)
     recipe = get_recipe("synthetic", frame_size=(64, 64), synthetic_size=(4, 1), steps_per_epoch=2)
     with pytest.raises(RuntimeError, match="simulated crash"):
         train(recipe=recipe, output_dir=str(tmp_path), variant="basic", width=SMALL_WIDTH, time_budget=60.0,
-              verbose=0, run_eagerly=FEW_STEPS_EAGERLY, evaluate=False, callbacks=[_CrashAfterFirstEpoch()])
+              verbose=0, run_eagerly=FEW_STEPS_EAGERLY, evaluate=False,
+              callbacks=[_Steps(clock), _CrashAfterFirstEpoch()])
     (row,) = _log(tmp_path)
     backed_up = float(row[SHARE_LOG])
-    assert 0.0 < backed_up < 1.0
+    # One second of the schedule's 60 after the first epoch's two steps, in whole ticks.
+    assert backed_up == math.floor(TICKS / 60) / TICKS
     schedule = _budget_schedule(recipe, 60.0, str(tmp_path), make_distribution())
     assert schedule.start_share == backed_up
     assert schedule.seconds == pytest.approx(60.0 * (1.0 - backed_up))
