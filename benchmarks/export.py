@@ -10,7 +10,13 @@ rows alike. Keras runs as each backend compiles it: a `tf.function` for
 TensorFlow, `jax.jit` of the stateless call for JAX, eager `inference_mode`
 for PyTorch. The first line names the machine.
 
+With --authors-code, one more row times the authors' own TensorFlow 2 network
+on the same frame, interleaved with ours, in the Python of an environment
+that runs their code (--authors-python; `authors_network.py` says how to
+make one).
+
 Usage: python benchmarks/export.py [--runs 5] [--rounds 2] [--weights CHECKPOINT_OR_FILE]
+       [--authors-code CHECKOUT --authors-python PYTHON]
 The weights default to a randomly initialised full model; the frame is a
 quadruple rendered by the built-in synthetic scenes. benchmarks/int8_accuracy.py
 gives the int8 export's accuracy.
@@ -105,6 +111,12 @@ def _measure(kind, target, runs):
 def _child(kind, target, runs, backend="tensorflow"):
     env = {**os.environ, "KERAS_BACKEND": backend, "TF_CPP_MIN_LOG_LEVEL": "2"}
     command = [sys.executable, __file__, "--measure", kind, target, "--runs", str(runs)]
+    if kind == "authors":
+        # Their network runs in their own environment, on Keras 2.
+        checkout, python, images = target
+        env["TF_USE_LEGACY_KERAS"] = "1"
+        command = [python, os.path.join(os.path.dirname(os.path.abspath(__file__)), "authors_network.py"),
+                   checkout, images, "--runs", str(runs)]
     result = subprocess.run(command, env=env, capture_output=True, text=True)
     if result.returncode != 0:
         return None, result.stderr.strip().splitlines()[-1]
@@ -142,6 +154,10 @@ def main():
     parser.add_argument("--rounds", type=int, default=2, help="times every row runs, interleaved (default 2)")
     parser.add_argument("--weights", default=None,
                         help="anything load_pwoc3d reads (default: random init)")
+    parser.add_argument("--authors-code", metavar="CHECKOUT",
+                        help="also time the authors' network from this checkout of github.com/dfki-av/pwoc-3d")
+    parser.add_argument("--authors-python", default=sys.executable, metavar="PYTHON",
+                        help="the Python of an environment that runs their code (default: this one)")
     parser.add_argument("--measure", nargs=2, metavar=("KIND", "TARGET"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.measure:
@@ -155,6 +171,13 @@ def main():
                   export_s["saved_model"]),
                  ("onnxruntime (CPU)", "onnx", paths["onnx"], "tensorflow", export_s["onnx"]),
                  ("onnxruntime int8 (CPU)", "onnx", paths["onnx int8"], "tensorflow", export_s["onnx int8"])]
+        if args.authors_code:
+            import numpy as np
+
+            images = os.path.join(folder, "images.npz")
+            np.savez(images, **_images())
+            rows.insert(0, ("the authors' code (tf_keras)", "authors",
+                            (args.authors_code, args.authors_python, images), "tensorflow", None))
         times = {label: [] for label, *_ in rows}
         first, errors = {}, {}
         for _ in range(args.rounds):
