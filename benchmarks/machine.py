@@ -12,8 +12,8 @@ BF16_FLAGS = ("amx_bf16", "amx_tile", "avx512_bf16")
 VECTOR_FLAGS = ("avx2", "fma", "avx512f", "avx512_vnni", "amx_int8")
 
 
-def cpu_model_and_flags(wanted=BF16_FLAGS):
-    """(model name, those of the `wanted` flags present), read from /proc/cpuinfo on Linux."""
+def cpu_model_and_flags():
+    """(model name, the set of its flags), read from /proc/cpuinfo on Linux."""
     model, flags = platform.processor() or platform.machine(), set()
     try:
         with open("/proc/cpuinfo") as f:
@@ -25,12 +25,13 @@ def cpu_model_and_flags(wanted=BF16_FLAGS):
                     flags = set(value.split())
     except OSError:
         pass
-    return model, [flag for flag in wanted if flag in flags]
+    return model, flags
 
 
 def describe():
     """E.g. 'AMD EPYC, 2 cores, bf16: avx512_bf16, vector: avx2, fma, avx512f, Python 3.11.7'."""
-    model, bf16 = cpu_model_and_flags()
-    _, vector = cpu_model_and_flags(VECTOR_FLAGS)
+    model, flags = cpu_model_and_flags()
+    bf16 = [flag for flag in BF16_FLAGS if flag in flags]
+    vector = [flag for flag in VECTOR_FLAGS if flag in flags]
     return (f"{model}, {os.cpu_count()} cores, bf16: {', '.join(bf16) or 'none'}, "
             f"vector: {', '.join(vector) or 'none'}, Python {platform.python_version()}")
