@@ -1,5 +1,7 @@
 """The convolution blocks every PWOC-3D sub-network is made of."""
 
+import contextlib
+import contextvars
 import math
 
 import keras
@@ -20,8 +22,33 @@ def leaky_relu(x):
     return keras.ops.leaky_relu(x, negative_slope=NEGATIVE_SLOPE)
 
 
+_PLACEHOLDER_KERNELS = contextvars.ContextVar("placeholder_kernels", default=False)
+
+
+@contextlib.contextmanager
+def placeholder_kernels():
+    """Build networks whose default kernels are zeros, for weights that are assigned right after.
+
+    An orthogonal kernel is drawn through a QR decomposition, which eager JAX
+    compiles anew for every kernel shape: building the full network took 31 s
+    under JAX (2 s under TensorFlow) for values that a weights file then
+    replaces. The loaders of `pwoc3d_keras.models.loading` build under this
+    and then fill every variable, and fail when a file lacks one, so no
+    placeholder outlives a load. A network built here reports `Zeros` as the
+    kernel initializer of those convolutions; the model's own config
+    (`PWOC3DConfig`) holds no initializer, so its saved files do not change.
+    """
+    token = _PLACEHOLDER_KERNELS.set(True)
+    try:
+        yield
+    finally:
+        _PLACEHOLDER_KERNELS.reset(token)
+
+
 def _orthogonal(activation):
-    """Orthogonal kernels as the authors', with `LEAKY_RELU_GAIN` before a LeakyReLU."""
+    """Orthogonal kernels as the authors', with `LEAKY_RELU_GAIN` before a LeakyReLU; zeros under `placeholder_kernels`."""
+    if _PLACEHOLDER_KERNELS.get():
+        return keras.initializers.Zeros()
     return keras.initializers.Orthogonal(gain=LEAKY_RELU_GAIN if activation is leaky_relu else 1.0)
 
 

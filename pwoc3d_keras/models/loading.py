@@ -16,6 +16,7 @@ from pwoc3d_keras.models.checkpoint import (
     resolve_checkpoint,
 )
 from pwoc3d_keras.models.config import PWOC3DConfig
+from pwoc3d_keras.models.convolutions import placeholder_kernels
 from pwoc3d_keras.models.feature_pyramid import ENCODER
 from pwoc3d_keras.models.pretrained import (
     PRETRAINED,
@@ -101,7 +102,8 @@ def with_dtype_policy(model, dtype_policy):
     """
     if dtype_policy is None or model.pwoc3d_config.dtype_policy == dtype_policy:
         return model
-    copy = PWOC3D(dataclasses.replace(model.pwoc3d_config, dtype_policy=dtype_policy), name=model.name)
+    with placeholder_kernels():
+        copy = PWOC3D(dataclasses.replace(model.pwoc3d_config, dtype_policy=dtype_policy), name=model.name)
     copy.set_weights(model.get_weights())
     return copy
 
@@ -119,7 +121,8 @@ def load_pwoc3d(path, config=None, dtype_policy=None):
       `.index` file, or the folder with its `checkpoint` file; the variant
       (with or without occlusion) and the mean pixel come from the checkpoint.
 
-    Each builds one network. `config` (a PWOC3DConfig) overrides the variant
+    Each builds one network, with zero kernels in place of random ones
+    (`placeholder_kernels`) until the weights fill them. `config` (a PWOC3DConfig) overrides the variant
     read off the file, e.g. to set `rescale_output`. `dtype_policy` ("float32", "mixed_bfloat16",
     "mixed_float16") builds the model under that policy whatever the file's;
     None keeps a `.keras` file's and otherwise follows `config` or Keras'
@@ -143,7 +146,7 @@ def _load_keras_file(path):
     if not zipfile.is_zipfile(path):
         raise FormatError(f"{path} is not a readable Keras model (.keras): not a zip archive; it is "
                           f"truncated, damaged or of another format")
-    with unreadable_weights(path, "Keras model (.keras)"):
+    with unreadable_weights(path, "Keras model (.keras)"), placeholder_kernels():
         model = keras.saving.load_model(path)
     if not isinstance(model, PWOC3D):
         raise CheckpointError(f"{path} holds a Keras model {model.name!r} ({type(model).__name__}, "
@@ -163,7 +166,8 @@ def _load(path, config, dtype_policy):
         if not os.path.isfile(path):
             raise FileNotFoundError(f"weights file not found: {path}")
         with unreadable_weights(path, "Keras weights file (.weights.h5)"):
-            model = PWOC3D(config or weights_file_config(path, dtype_policy))
+            with placeholder_kernels():
+                model = PWOC3D(config or weights_file_config(path, dtype_policy))
             model.load_weights(path)
         return model
     prefix = resolve_checkpoint(path)
@@ -174,6 +178,7 @@ def _load(path, config, dtype_policy):
             f"({', '.join(PRETRAINED)})"
         )
     tensors = read_checkpoint(prefix)
-    model = PWOC3D(config or PWOC3DConfig(variant=checkpoint_variant(tensors), dtype_policy=dtype_policy))
+    with placeholder_kernels():
+        model = PWOC3D(config or PWOC3DConfig(variant=checkpoint_variant(tensors), dtype_policy=dtype_policy))
     assign_checkpoint(model, tensors, source=f"checkpoint {prefix}")
     return model

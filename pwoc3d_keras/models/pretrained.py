@@ -36,6 +36,7 @@ from pwoc3d_keras.io.atomic import atomic_path, make_temporary
 from pwoc3d_keras.io.keras_weights import write_weights
 from pwoc3d_keras.models.checkpoint import CHECKPOINT_DATA_SUFFIX, assign_checkpoint, read_checkpoint
 from pwoc3d_keras.models.config import PWOC3DConfig
+from pwoc3d_keras.models.convolutions import placeholder_kernels
 from pwoc3d_keras.models.download import checked_members, download, extract
 from pwoc3d_keras.models.pwoc3d import PWOC3D
 
@@ -198,6 +199,7 @@ def _convert(entry, archive, work):
     except DownloadError as error:
         raise DownloadError(f"{error}. {retry} {manual_route(entry)}") from error
     prefix = str(extracted / entry.stem)
-    model = PWOC3D(PWOC3DConfig(variant=entry.variant))
+    with placeholder_kernels():
+        model = PWOC3D(PWOC3DConfig(variant=entry.variant))
     assign_checkpoint(model, read_checkpoint(prefix), source=f"checkpoint {entry.stem} in {source}")
     return model

@@ -15,7 +15,7 @@ from pwoc3d_keras.contract import IMAGE_KEYS
 from pwoc3d_keras.data.synthetic import SyntheticScenes
 from pwoc3d_keras.layers.preprocessing import resize_bilinear
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig
-from pwoc3d_keras.models.convolutions import BilinearUpsampling, conv, upconv
+from pwoc3d_keras.models.convolutions import LEAKY_RELU_GAIN, BilinearUpsampling, conv, placeholder_kernels, upconv
 from pwoc3d_keras.models.occlusion_estimator import VISIBLE_LOGIT
 from small_networks import small_model
 
@@ -43,6 +43,28 @@ def test_fresh_cost_volumes_are_on_the_scale_of_the_features(variant):
     for name, volume, features in zip(names, outputs[: len(names)], outputs[len(names):]):
         ratio = _rms(volume) / _rms(features)
         assert 0.05 < ratio < 20, f"{name}: cost volume rms / feature rms = {ratio:.2e}"
+
+
+def _kernel_gram(layer):
+    """K^T K of a conv's kernel flattened to (k * k * C_in, C_out): gain^2 times the identity for an orthogonal one."""
+    kernel = keras.ops.convert_to_numpy(layer.kernel).astype(np.float64)
+    flat = kernel.reshape(-1, kernel.shape[-1])
+    return flat.T @ flat
+
+
+def test_placeholder_kernels_are_zeros_inside_the_context_and_orthogonal_after_it():
+    with placeholder_kernels():
+        placeholder = conv(8, "placeholder", "float32")
+        given = upconv(4, "upsample", "float32", activation=None, kernel_initializer=BilinearUpsampling())
+        placeholder.build((1, 6, 6, 4))
+        given.build((1, 6, 6, 4))
+    drawn = conv(8, "drawn", "float32")
+    drawn.build((1, 6, 6, 4))
+    assert not np.any(keras.ops.convert_to_numpy(placeholder.kernel))
+    # An initializer given by name is kept: only the default orthogonal draw is replaced.
+    np.testing.assert_array_equal(keras.ops.convert_to_numpy(given.kernel),
+                                  keras.ops.convert_to_numpy(BilinearUpsampling()((4, 4, 4, 4))))
+    np.testing.assert_allclose(_kernel_gram(drawn), LEAKY_RELU_GAIN**2 * np.eye(8), atol=1e-5)
 
 
 def test_bilinear_upsampling_kernel_is_bilinear_interpolation():

@@ -1,11 +1,12 @@
 """`load_pwoc3d` of Keras weights files: the variant and width are read off the file, one network is built."""
 
+import h5py
 import numpy as np
 import pytest
 
 import keras
 
-from pwoc3d_keras.errors import CheckpointError
+from pwoc3d_keras.errors import CheckpointError, FormatError
 from pwoc3d_keras.models import PWOC3DConfig, load_pwoc3d, loading
 from small_networks import SMALL_WIDTH, small_model
 
@@ -55,3 +56,18 @@ def test_weights_of_another_network_are_refused_naming_the_file(tmp_path):
     keras.Model(inputs, keras.layers.Dense(2)(inputs)).save_weights(tmp_path / "dense.weights.h5")
     with pytest.raises(CheckpointError, match="dense.weights.h5 holds 2 arrays .* matches no PWOC-3D network"):
         load_pwoc3d(tmp_path / "dense.weights.h5")
+
+
+@pytest.mark.multibackend
+@pytest.mark.parametrize("deleted, received", [("kernel", 1), ("layer", 0)])
+def test_a_file_short_of_one_kernel_is_refused_rather_than_leaving_its_placeholder(tmp_path, deleted, received):
+    """The loader builds with zero kernels (`placeholder_kernels`); every one must be filled from the file."""
+    small_model("fpn").save_weights(tmp_path / "fpn.weights.h5")
+    with h5py.File(tmp_path / "fpn.weights.h5", "r+") as f:
+        kernels = []
+        f.visititems(lambda name, item: kernels.append(name) if isinstance(item, h5py.Dataset) and item.ndim == 4 else None)
+        # The last kernel: the context network's, which the variant and width are not read from.
+        del f[kernels[-1] if deleted == "kernel" else kernels[-1].rsplit("/vars/", 1)[0]]
+    with pytest.raises(FormatError, match=f"(?s)fpn.weights.h5 is not a readable Keras weights file .*'conv7' expected 2 "
+                                          f"variables, but received {received}"):
+        load_pwoc3d(tmp_path / "fpn.weights.h5", PWOC3DConfig(variant="fpn", width=SMALL_WIDTH))
