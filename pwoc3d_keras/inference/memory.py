@@ -20,11 +20,14 @@ import keras
 from pwoc3d_keras.layers.preprocessing import network_size
 
 GIB = 2**30
-# Measured peaks (benchmarks/memory.py, 2-core Xeon, full variant, three sizes from 0.47 to 2.65
-# megapixels, and 6.3 on TensorFlow) fit peak = runtime + pixels * per_pixel closely; the constants
-# are the fits plus about 10 %. float16 is not measured and takes float32's figures, which bound it.
+# Measured peaks (benchmarks/memory.py, full variant, three sizes from 0.47 to 2.65 megapixels, and
+# 6.3 on TensorFlow; a 2-core Xeon, and for JAX's compiled calls a 2-core AMD EPYC) fit
+# peak = runtime + pixels * per_pixel closely; the constants are the fits plus about 10 %. float16
+# is not measured and takes float32's figures, which bound it. JAX's are those of its compiled
+# call, which a Predictor makes from the first batch (`predictor.EAGER_BATCHES`): XLA holds more
+# activations at once than the eager operations did (about twice the peak per pixel).
 # Memory of the backend's runtime and the package, before any frame.
-RUNTIME_BYTES = {"tensorflow": int(0.85 * GIB), "jax": int(1.75 * GIB), "torch": int(0.75 * GIB)}
+RUNTIME_BYTES = {"tensorflow": int(0.85 * GIB), "jax": int(1.4 * GIB), "torch": int(0.75 * GIB)}
 # What a frame costs at its own size, whatever size the network runs at: the four images decoded
 # and as float32 (4 x 3 x (1 + 4) bytes), the scene flow brought back and written (2 x 16), margin.
 INPUT_BYTES_PER_PIXEL = 128
@@ -32,7 +35,7 @@ INPUT_BYTES_PER_PIXEL = 128
 # per-pixel peak less INPUT_BYTES_PER_PIXEL, which the fit's frames included).
 BYTES_PER_PIXEL = {
     "tensorflow": {"float32": 896, "bfloat16": 640, "float16": 896},
-    "jax": {"float32": 640, "bfloat16": 672, "float16": 640},
+    "jax": {"float32": 1568, "bfloat16": 1568, "float16": 1568},
     "torch": {"float32": 768, "bfloat16": 576, "float16": 768},
 }
 

@@ -1,5 +1,6 @@
 """Scene flow for samples of any size, predicted in batches of samples of equal size."""
 
+import collections
 import contextlib
 import math
 
@@ -12,6 +13,17 @@ from pwoc3d_keras.contract import IMAGE_KEYS, PRED_OCCLUSION, PRED_SCENE_FLOW
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.inference import memory
 from pwoc3d_keras.models import load_pwoc3d
+
+
+# How many batches of one run size a Predictor runs eagerly before it compiles
+# the model's call for that size, per backend (full network, 375x1242 frames,
+# 2-core AMD EPYC and Intel Xeon, docs/inference.md). TensorFlow's tracing and
+# graph optimisation take about two eager frames, and a compiled frame then
+# runs in half an eager one, so compiling pays from a size's third batch;
+# eager JAX compiles every operation on its first call, which takes twice as
+# long as compiling the whole call once (22 s against 11 s), so JAX compiles at once. PyTorch runs
+# eagerly (`torch.compile` of the network had not finished after 12 minutes).
+EAGER_BATCHES = {"tensorflow": 2, "jax": 0}
 
 
 def size_batches(sizes, batch_size):
@@ -56,10 +68,16 @@ class Predictor:
     "occlusion" float32 `(h / 4, w / 4, 3)`, the soft visibility of right t,
     left t+1, right t+1 at the network's size (h, w: the size it ran at,
     rounded to multiples of 64).
+
+    The first batches of each run size go through the model eagerly and the
+    later ones through a compiled call (`EAGER_BATCHES`): the same numbers but
+    for rounding, up to twice as fast per frame, after one compilation per size.
     """
 
     def __init__(self, model, batch_size=1, scale=1.0, max_pixels=None, check_memory=True):
         self.model = model
+        self._compiled_calls = {}
+        self._batches_run = collections.Counter()
         self.batch_size = _positive_batch_size(batch_size)
         if not (isinstance(scale, (int, float)) and 0 < scale <= 1):
             raise PWOC3DError(f"scale must be in (0, 1], got {scale!r}")
@@ -137,10 +155,7 @@ class Predictor:
         self.ensure_memory(height, width, len(checked))
         run_size = self.network_input_size(height, width)
         inputs = {key: np.stack([_resized(sample[key], run_size) for sample in checked]) for key in IMAGE_KEYS}
-        # A direct call instead of `model.predict_on_batch`: sizes vary between
-        # inputs, and a compiled predict function is retraced for every new size.
-        with _without_gradients():
-            outputs = self.model(inputs, training=False)
+        outputs = self._call(inputs)
         if not isinstance(outputs, dict):
             outputs = {PRED_SCENE_FLOW: outputs}
         arrays = {
@@ -153,6 +168,41 @@ class Predictor:
             for result in results:
                 result[PRED_SCENE_FLOW] = _scene_flow_at(result[PRED_SCENE_FLOW], (height, width))
         return results
+
+    def _call(self, inputs):
+        """The model's outputs for `inputs`, eagerly or through the compiled call (`EAGER_BATCHES`)."""
+        size = inputs[IMAGE_KEYS[0]].shape
+        eager_batches = EAGER_BATCHES.get(keras.backend.backend())
+        compiled = eager_batches is not None and self._batches_run[size] >= eager_batches
+        self._batches_run[size] += 1
+        if not compiled:
+            with _without_gradients():
+                return self.model(inputs, training=False)
+        if size not in self._compiled_calls:
+            self._compiled_calls[size] = _compiled_call(self.model)
+        return self._compiled_calls[size](inputs)
+
+
+def _compiled_call(model):
+    """`model(inputs, training=False)` compiled by the backend, for the input size of its first call.
+
+    A Predictor keeps one per input size, and not Keras' `predict_on_batch`,
+    whose one predict function would be traced again for each size, with
+    TensorFlow's warnings of a function traced again and again. Under JAX the
+    call is stateless and takes the variables' current values on every call,
+    so a model trained between calls runs with its new weights, as under
+    TensorFlow, whose graph reads the variables themselves.
+    """
+    if keras.backend.backend() == "tensorflow":
+        import tensorflow as tf
+
+        return tf.function(lambda inputs: model(inputs, training=False))
+    import jax
+
+    stateless = jax.jit(lambda trainable, non_trainable, inputs: model.stateless_call(
+        trainable, non_trainable, inputs, training=False)[0])
+    return lambda inputs: stateless([v.value for v in model.trainable_variables],
+                                    [v.value for v in model.non_trainable_variables], inputs)
 
 
 class MemoryNeedError(PWOC3DError):

@@ -1,11 +1,14 @@
 """Tests of `pwoc3d_keras/inference/predictor.py`: batches equal one-by-one prediction."""
 
+import keras
 import numpy as np
 import pytest
 
 from pwoc3d_keras.contract import IMAGE_KEYS
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.inference import Predictor, predict_scene_flow, size_batches
+from pwoc3d_keras.inference import predictor as predictor_module
+from pwoc3d_keras.inference.predictor import EAGER_BATCHES
 
 
 def test_size_batches_groups_equal_sizes_in_order():
@@ -40,16 +43,59 @@ def test_batched_prediction_equals_one_by_one(model):
         height, width = sample["left_t0"].shape[:2]
         assert result["scene_flow"].shape == (height, width, 4)
         assert result["occlusion"].shape == (16, 32, 3)  # level 2 of 64x128
-        # Batched convolutions round differently, by about 1e-6 of the max; the
-        # random network amplifies that at a few pixels (PyTorch, width 0.25:
-        # 11 of 32,768 values by up to 1.3e-4 of the max).
-        for key in ("scene_flow", "occlusion"):
-            scale = np.abs(single[key]).max()
-            difference = np.abs(result[key] - single[key])
-            assert np.mean(difference > 1e-5 * scale) <= 1e-3, key
-            assert difference.max() <= 1e-3 * scale, key
+        _assert_equal_but_for_rounding(result, single)
     # Different inputs give different flow, so the order of the results is checked, too.
     assert not np.allclose(batched[0]["scene_flow"], batched[2]["scene_flow"])
+
+
+def _assert_equal_but_for_rounding(result, expected):
+    """Batched or compiled convolutions round differently, by about 1e-6 of the max; the
+    random network amplifies that at a few pixels (PyTorch, width 0.25: 11 of 32,768
+    values by up to 1.3e-4 of the max; XLA's fusions under JAX: 8 by up to 1.7e-4)."""
+    for key in ("scene_flow", "occlusion"):
+        scale = np.abs(expected[key]).max()
+        difference = np.abs(result[key] - expected[key])
+        assert np.mean(difference > 1e-5 * scale) <= 1e-3, key
+        assert difference.max() <= 1e-3 * scale, key
+
+
+def _eager_outputs(model, sample):
+    """The model's outputs for one sample at the network's size, called eagerly, as NumPy without the batch axis."""
+    outputs = model({key: sample[key][None] for key in IMAGE_KEYS}, training=False)
+    return {key: keras.ops.convert_to_numpy(outputs[key])[0] for key in ("scene_flow", "occlusion")}
+
+
+@pytest.mark.multibackend
+def test_compiled_batches_give_the_eager_numbers_and_follow_the_weights(model, monkeypatch):
+    """After a size's eager batches (`EAGER_BATCHES`) the compiled call runs: same outputs, current weights."""
+    compiled_runs = []
+    real_compiled_call = predictor_module._compiled_call
+
+    def counted_compiled_call(model):
+        call = real_compiled_call(model)
+        return lambda inputs: compiled_runs.append(inputs) or call(inputs)
+
+    monkeypatch.setattr(predictor_module, "_compiled_call", counted_compiled_call)
+    (sample,) = _samples([(64, 128)])
+    predictor = Predictor(model)
+    reference = _eager_outputs(model, sample)
+    runs = 4
+    results = [predictor.predict_batch([sample])[0] for _ in range(runs)]
+    eager_batches = EAGER_BATCHES.get(keras.backend.backend())
+    assert len(compiled_runs) == (0 if eager_batches is None else runs - eager_batches)
+    for result in results:
+        _assert_equal_but_for_rounding(result, reference)
+    # A model trained between calls: the compiled call runs its new weights.
+    kernel = model.get_layer("context_network").weights[0]
+    saved = keras.ops.convert_to_numpy(kernel)
+    try:
+        kernel.assign(saved * 2.0)
+        changed = predictor.predict_batch([sample])[0]
+        expected = _eager_outputs(model, sample)
+    finally:
+        kernel.assign(saved)
+    assert not np.allclose(changed["scene_flow"], reference["scene_flow"], atol=1e-3)
+    _assert_equal_but_for_rounding(changed, expected)
 
 
 @pytest.mark.multibackend
