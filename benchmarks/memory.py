@@ -1,8 +1,10 @@
 """Peak memory of one prediction against `pwoc3d_keras.inference.memory`'s estimate.
 
 For each backend, precision and frame size, a fresh process builds the model
-(random weights: the memory does not depend on their values), predicts one
-synthetic quadruple of that size through `Predictor`, and reports its peak
+(random weights: the memory does not depend on their values), predicts
+`--frames` synthetic quadruples of that size through `Predictor` (three by
+default: a Predictor's eager and compiled calls both, see its
+`EAGER_BATCHES`), and reports its peak
 resident set size (`ru_maxrss`) before and after the prediction. The table
 prints the estimate beside the measured peak and their ratio; the estimate is
 meant to be at or above the peak (ratio >= 1) without wasting much.
@@ -11,7 +13,7 @@ The first line names the machine. Peaks vary a little from run to run with
 the allocator; compare within one run.
 
 Usage: python benchmarks/memory.py [--sizes 384x1216 768x1536 1152x2304]
-       [--backends tensorflow jax torch] [--precisions float32 bfloat16] [--variant full]
+       [--backends tensorflow jax torch] [--precisions float32 bfloat16] [--variant full] [--frames 3]
 """
 
 import argparse
@@ -31,8 +33,8 @@ def _size(text):
     return int(height), int(width)
 
 
-def child(height, width, variant, precision):
-    """Build, predict once, print the peaks as JSON (runs in the backend's own process)."""
+def child(height, width, variant, precision, frames):
+    """Build, predict `frames` times, print the peaks as JSON (runs in the backend's own process)."""
     from pwoc3d_keras.constants import PRECISIONS
     from pwoc3d_keras.contract import IMAGE_KEYS
     from pwoc3d_keras.data.synthetic import SyntheticScenes
@@ -44,7 +46,7 @@ def child(height, width, variant, precision):
     sample = {key: sample[key] for key in IMAGE_KEYS}
     model = PWOC3D(PWOC3DConfig(variant=variant, dtype_policy=PRECISIONS[precision]))
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-    Predictor(model, check_memory=False).predict([sample])
+    Predictor(model, check_memory=False).predict([sample] * frames)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     print(json.dumps({"before": before, "peak": peak,
                       "estimate": estimate_peak_bytes(model, height, width)}))
@@ -57,11 +59,12 @@ def main():
     parser.add_argument("--backends", nargs="+", default=["tensorflow", "jax", "torch"])
     parser.add_argument("--precisions", nargs="+", default=["float32", "bfloat16"])
     parser.add_argument("--variant", default="full")
-    parser.add_argument("--child", nargs=4, help=argparse.SUPPRESS)
+    parser.add_argument("--frames", type=int, default=3, help="frames predicted per process (default: 3)")
+    parser.add_argument("--child", nargs=5, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        height, width, variant, precision = args.child
-        return child(int(height), int(width), variant, precision)
+        height, width, variant, precision, frames = args.child
+        return child(int(height), int(width), variant, precision, int(frames))
 
     print(describe())
     print(f"{'backend':<11} {'precision':<9} {'size':>10} {'MP':>5} {'built GiB':>9} {'peak GiB':>8} "
@@ -70,7 +73,8 @@ def main():
         for precision in args.precisions:
             for height, width in args.sizes:
                 result = subprocess.run(
-                    [sys.executable, __file__, "--child", str(height), str(width), args.variant, precision],
+                    [sys.executable, __file__, "--child", str(height), str(width), args.variant, precision,
+                     str(args.frames)],
                     env={**os.environ, "KERAS_BACKEND": backend, "TF_CPP_MIN_LOG_LEVEL": "3"},
                     capture_output=True, text=True)
                 if result.returncode != 0:

@@ -17,12 +17,15 @@ from pwoc3d_keras.models import load_pwoc3d
 
 # How many batches of one run size a Predictor runs eagerly before it compiles
 # the model's call for that size, per backend (full network, 375x1242 frames,
-# 2-core AMD EPYC and Intel Xeon, docs/inference.md). TensorFlow's tracing and
-# graph optimisation take about two eager frames, and a compiled frame then
-# runs in half an eager one, so compiling pays from a size's third batch;
-# eager JAX compiles every operation on its first call, which takes twice as
-# long as compiling the whole call once (22 s against 11 s), so JAX compiles at once. PyTorch runs
-# eagerly (`torch.compile` of the network had not finished after 12 minutes).
+# benchmarks/predictor_frames.py; docs/inference.md). On TensorFlow the first
+# compiled frame takes 1.7 s (2-core Xeon) to 5.2 s (2-core AMD EPYC) longer
+# than an eager one, and each later frame 40-60 % less, so compiling pays
+# from a size's third to fifth frame depending on the machine: two eager
+# batches keep a one- or two-frame command eager, and cost a long run about
+# two compiled frames. Eager JAX compiles every operation on its first call, which
+# takes twice as long as compiling the whole call (24 s against 12 s), so JAX
+# compiles at once. PyTorch runs eagerly (`torch.compile` of the network had
+# not finished after 12 minutes).
 EAGER_BATCHES = {"tensorflow": 2, "jax": 0}
 
 
