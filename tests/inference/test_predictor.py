@@ -73,7 +73,12 @@ def test_compiled_batches_give_the_eager_numbers_and_follow_the_weights(model, m
 
     def counted_compiled_call(model):
         call = real_compiled_call(model)
-        return lambda inputs: compiled_runs.append(inputs) or call(inputs)
+
+        def counted(inputs):
+            compiled_runs.append(inputs)
+            return call(inputs)
+
+        return counted
 
     monkeypatch.setattr(predictor_module, "_compiled_call", counted_compiled_call)
     (sample,) = _samples([(64, 128)])

@@ -63,9 +63,8 @@ def test_weights_of_another_network_are_refused_naming_the_file(tmp_path):
 def test_a_file_short_of_one_kernel_is_refused_rather_than_leaving_its_placeholder(tmp_path, deleted, received):
     """The loader builds with zero kernels (`placeholder_kernels`); every one must be filled from the file."""
     small_model("fpn").save_weights(tmp_path / "fpn.weights.h5")
+    kernels = [name for name, shape in loading._array_shapes(tmp_path / "fpn.weights.h5").items() if len(shape) == 4]
     with h5py.File(tmp_path / "fpn.weights.h5", "r+") as f:
-        kernels = []
-        f.visititems(lambda name, item: kernels.append(name) if isinstance(item, h5py.Dataset) and item.ndim == 4 else None)
         # The last kernel: the context network's, which the variant and width are not read from.
         del f[kernels[-1] if deleted == "kernel" else kernels[-1].rsplit("/vars/", 1)[0]]
     with pytest.raises(FormatError, match=f"(?s)fpn.weights.h5 is not a readable Keras weights file .*'conv7' expected 2 "
