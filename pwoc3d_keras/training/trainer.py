@@ -137,6 +137,25 @@ def compile_for_recipe(model, recipe, steps_per_epoch, initial_step=0, jit_compi
         model.optimizer.iterations.assign(initial_step)
 
 
+def build_loss_and_metrics(model, batch):
+    """Creates the variables of `model`'s optimizer, compiled loss and metrics from one (inputs, targets) `batch`.
+
+    Without a `tf.distribute` strategy, Keras' TensorFlow trainer creates them
+    (the optimizer's moments, the per-output loss trackers, the metrics'
+    totals) inside the first trace of the training step, and a `tf.function`
+    that creates variables is traced a second time without creating them: the
+    first step pays two traces of the whole network. Created here first,
+    eagerly, the step is traced once. One forward pass at inference changes no
+    weight and the metrics are reset after it, so the run's numbers stay the same.
+    """
+    inputs, targets = batch
+    outputs = model(inputs, training=False)
+    model.compute_loss(inputs, targets, outputs, training=False)
+    model.compute_metrics(inputs, targets, outputs, sample_weight=None)
+    model.reset_metrics()
+    model.optimizer.build(model.trainable_variables)
+
+
 def process_local_copy(model):
     """PWOC-3D `model` rebuilt on this process's devices alone, with its weights (not its optimizer).
 
@@ -219,6 +238,11 @@ def _fit_stage(model, run, output_dir, epochs, initial_epoch, stage_budget=None,
                                           run.distribution.replicas)
     compile_for_recipe(model, run.recipe, run.steps_per_epoch, initial_epoch * run.steps_per_epoch,
                        run.jit_compile, run.run_eagerly, follow_budget=run.schedule is not None)
+    if (keras.backend.backend() == "tensorflow" and run.distribution.name == "none" and not run.run_eagerly
+            and run.recipe.loss != SELF_SUPERVISED_LOSS):
+        # A strategy's trainer builds them itself; a self-supervised model compiles no loss or metrics.
+        for batch in val_data.take(1):
+            build_loss_and_metrics(model, batch)
     budget = [b for b in (run.budget, stage_budget) if b is not None]
     first = []
     if run.schedule is not None:

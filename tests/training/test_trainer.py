@@ -15,7 +15,14 @@ from pwoc3d_keras.training.pipeline import make_dataset
 from pwoc3d_keras.training.recipes import get_recipe
 from pwoc3d_keras.training.sources import dataset_split
 from pwoc3d_keras.training.staging import copy_shared_weights
-from pwoc3d_keras.training.trainer import STAGE_ONE_FOLDER, build_model, compile_for_recipe, train
+from pwoc3d_keras.models import PWOC3D
+from pwoc3d_keras.training.trainer import (
+    STAGE_ONE_FOLDER,
+    build_loss_and_metrics,
+    build_model,
+    compile_for_recipe,
+    train,
+)
 from small_networks import FEW_STEPS_EAGERLY, SMALL_WIDTH, small_model
 
 
@@ -115,6 +122,57 @@ class _EpochRecorder(keras.callbacks.Callback):
 
     def on_epoch_begin(self, epoch, logs=None):
         self.epochs.append(epoch)
+
+
+only_tensorflow = pytest.mark.skipif(
+    keras.backend.backend() != "tensorflow",
+    reason="Keras defers building the compiled loss and metrics into the first trace on TensorFlow only",
+)
+
+
+@only_tensorflow
+@pytest.mark.large
+def test_a_run_traces_its_training_step_once(tmp_path, monkeypatch):
+    """The compiled loss and metrics exist before the first step, so TensorFlow traces the step once, not twice."""
+    import tensorflow as tf
+
+    traces = []
+    original_call = PWOC3D.__call__
+
+    def counting_call(self, inputs, *args, **kwargs):
+        if kwargs.get("training") and not tf.executing_eagerly():
+            traces.append(self.name)
+        return original_call(self, inputs, *args, **kwargs)
+
+    monkeypatch.setattr(PWOC3D, "__call__", counting_call)
+    train(recipe=TINY, output_dir=str(tmp_path), variant="basic", epochs=1, verbose=0, width=SMALL_WIDTH,
+          evaluate=False)
+    assert traces == ["pwoc3d_basic"]
+
+
+@only_tensorflow
+def test_building_the_loss_and_metrics_first_leaves_the_step_and_the_weights_as_they_were():
+    """A built model and an unbuilt copy take the same first step: same loss, same metrics, same new weights.
+
+    The steps run eagerly (the numbers are the point, not the trace).
+    """
+    recipe = get_recipe("synthetic")
+    source = dataset_split("synthetic", "train", synthetic_shape=(1, 64, 64))
+    built, unbuilt = small_model("basic"), small_model("basic")
+    unbuilt.set_weights(built.get_weights())
+    batch = next(iter(make_dataset(source, output_keys=list(built.output))))
+    for model in (built, unbuilt):
+        compile_for_recipe(model, recipe, steps_per_epoch=1, run_eagerly=True)
+    before = built.get_weights()
+    build_loss_and_metrics(built, batch)
+    for a, b in zip(built.get_weights(), before):
+        np.testing.assert_array_equal(a, b)
+    logs = [model.train_on_batch(*batch, return_dict=True) for model in (built, unbuilt)]
+    assert logs[0].keys() == logs[1].keys()
+    for key in logs[0]:
+        np.testing.assert_allclose(logs[0][key], logs[1][key], rtol=1e-6, err_msg=key)
+    for a, b in zip(built.get_weights(), unbuilt.get_weights()):
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-9)
 
 
 def _log_epochs(output_dir):
