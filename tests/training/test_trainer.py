@@ -10,12 +10,12 @@ import pytest
 from pwoc3d_keras.constants import MEAN_PIXELS
 from pwoc3d_keras.contract import MULTISCALE_KEYS
 from pwoc3d_keras.errors import CheckpointError, PWOC3DError
+from pwoc3d_keras.models import PWOC3D
 from pwoc3d_keras.training import callbacks as run_callbacks
 from pwoc3d_keras.training.pipeline import make_dataset
 from pwoc3d_keras.training.recipes import get_recipe
 from pwoc3d_keras.training.sources import dataset_split
 from pwoc3d_keras.training.staging import copy_shared_weights
-from pwoc3d_keras.models import PWOC3D
 from pwoc3d_keras.training.trainer import (
     STAGE_ONE_FOLDER,
     build_loss_and_metrics,
