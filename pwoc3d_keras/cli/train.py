@@ -64,7 +64,8 @@ def add_parser(subparsers):
                         help="stop after this many minutes (default: the recipe's; 0 for none); the synthetic "
                              "recipe follows the budget unless --epochs is given: its learning rate and "
                              "stages go by the share of the budget spent")
-    parser.add_argument("--seed", type=int, default=0, help="seed of data order, augmentation, scenes (default 0)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the initial weights, data order, augmentation and scenes (default 0)")
     parser.add_argument("--distribute", default="none", choices=DISTRIBUTIONS,
                         help="train on several devices: 'mirrored' (TensorFlow, the GPUs of this host); "
                              "'multi-worker' (TensorFlow, several hosts, one process each with TF_CONFIG); "

@@ -360,7 +360,9 @@ def train(
             until it ends; a resumed run goes on from the share it had reached
             for the rest of the budget); given `epochs`, the recipe is scaled to
             them (`TrainingRecipe.with_epochs`) and the budget only cuts it off.
-        seed: seed of the shuffle, crops, augmentation and synthetic scenes.
+        seed: seed of the initial weights, the shuffle, crops, augmentation
+            and synthetic scenes (`keras.utils.set_random_seed`, so it also
+            seeds Python's, NumPy's and the backend's global generators).
         verbose: as `keras.Model.fit`.
         callbacks: further Keras callbacks, run after the driver's own.
         jit_compile, run_eagerly: as `keras.Model.compile` (eager steps skip
@@ -394,6 +396,9 @@ def train(
                  "occlusion_loss_weight": occlusion_loss, "visibility": visibility}
     recipe, staged, follow_budget = _run_recipe(recipe, overrides, variant, staged, weights, time_budget)
     set_intra_op_threads(recipe.intra_op_threads)
+    # The initial weights come from Keras' global seed: without this, two runs
+    # of one seed start from different weights and differ by more than the seed.
+    keras.utils.set_random_seed(seed)
     distribution.check_batch_size(recipe.batch_size)
     check_output_folder(output_dir, "training output")
     train_source, val_source = recipe_sources(recipe, data_root, seed)

@@ -175,6 +175,28 @@ def test_building_the_loss_and_metrics_first_leaves_the_step_and_the_weights_as_
         np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-9)
 
 
+class _StopAtStart(keras.callbacks.Callback):
+    """Keeps the weights a run starts from, then stops it before its first step."""
+
+    def on_train_begin(self, logs=None):
+        self.weights = _layer_weights(self.model)
+        raise RuntimeError("stopped at the start")
+
+
+@pytest.mark.multibackend
+def test_the_seed_decides_the_initial_weights(tmp_path):
+    """Two runs of one seed in one process start from the same weights; another seed from other ones."""
+    starts = []
+    for run, seed in enumerate((3, 3, 4)):
+        start = _StopAtStart()
+        with pytest.raises(RuntimeError, match="stopped at the start"):
+            train(recipe=TINY, output_dir=str(tmp_path / str(run)), variant="basic", epochs=1, seed=seed,
+                  callbacks=[start], verbose=0, run_eagerly=FEW_STEPS_EAGERLY, width=SMALL_WIDTH, evaluate=False)
+        starts.append(start.weights)
+    _assert_layers_equal(starts[1], starts[0])
+    assert any(not np.array_equal(a, b) for name in starts[0] for a, b in zip(starts[0][name], starts[2][name]))
+
+
 def _log_epochs(output_dir):
     with open(output_dir / run_callbacks.TRAINING_LOG) as f:
         return [int(row["epoch"]) for row in csv.DictReader(f)]
