@@ -82,7 +82,7 @@ def profile(variant, steps, profile_steps):
     from pwoc3d_keras.training.pipeline import make_dataset
     from pwoc3d_keras.training.recipes import get_recipe
     from pwoc3d_keras.training.sources import recipe_sources
-    from pwoc3d_keras.training.trainer import build_model, compile_for_recipe
+    from pwoc3d_keras.training.trainer import build_loss_and_metrics, build_model, compile_for_recipe
 
     recipe = get_recipe("synthetic")
     train_source, _ = recipe_sources(recipe, None, seed=0)
@@ -90,6 +90,8 @@ def profile(variant, steps, profile_steps):
     compile_for_recipe(model, recipe, recipe.steps_per_epoch)
     batches = iter(make_dataset(train_source, batch_size=recipe.batch_size, shuffle=True, repeat=True, seed=0,
                                 output_keys=list(model.output)))
+    # As the trainer does, so that the warm-up traces the step once.
+    build_loss_and_metrics(model, next(batches))
     for _ in range(3):
         model.train_on_batch(*next(batches))
     seconds = []

@@ -102,8 +102,17 @@ def with_dtype_policy(model, dtype_policy):
     """
     if dtype_policy is None or model.pwoc3d_config.dtype_policy == dtype_policy:
         return model
+    return rebuilt(model, dataclasses.replace(model.pwoc3d_config, dtype_policy=dtype_policy))
+
+
+def rebuilt(model, config=None):
+    """A new PWOC3D of `config` (None: `model`'s) holding `model`'s weights, under `model`'s name.
+
+    Built with zero kernels where the weights go (`placeholder_kernels`), so
+    no random draw is paid for values that are overwritten.
+    """
     with placeholder_kernels():
-        copy = PWOC3D(dataclasses.replace(model.pwoc3d_config, dtype_policy=dtype_policy), name=model.name)
+        copy = PWOC3D(config or model.pwoc3d_config, name=model.name)
     copy.set_weights(model.get_weights())
     return copy
 

@@ -47,7 +47,7 @@ from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.io.atomic import check_output_folder
 from pwoc3d_keras.io.folder_lock import folder_lock
 from pwoc3d_keras.models import PWOC3D, PWOC3DConfig, load_pwoc3d
-from pwoc3d_keras.models.convolutions import placeholder_kernels
+from pwoc3d_keras.models.loading import rebuilt
 from pwoc3d_keras.models.precision import resolve_policy
 from pwoc3d_keras.training import backup
 from pwoc3d_keras.training.budget_schedule import SHARE_LOG, TICKS, UNBOUNDED_EPOCHS, BudgetSchedule
@@ -163,10 +163,7 @@ def process_local_copy(model):
     of them, and every computation with them is a collective; the chief
     scores and pictures a copy on its own.
     """
-    with placeholder_kernels():
-        copy = PWOC3D(model.pwoc3d_config)
-    copy.set_weights(model.get_weights())
-    return copy
+    return rebuilt(model)
 
 
 def build_datasets(recipe, train_source, val_source, output_keys, seed=0, replicas=1):
