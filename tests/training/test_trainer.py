@@ -132,8 +132,8 @@ only_tensorflow = pytest.mark.skipif(
 
 @only_tensorflow
 @pytest.mark.large
-def test_a_run_traces_its_training_step_once(tmp_path, monkeypatch):
-    """The compiled loss and metrics exist before the first step, so TensorFlow traces the step once, not twice."""
+def test_each_stage_of_a_run_traces_its_training_step_once(tmp_path, monkeypatch):
+    """The compiled loss and metrics exist before a stage's first step, so TensorFlow traces its step once, not twice."""
     import tensorflow as tf
 
     traces = []
@@ -145,9 +145,9 @@ def test_a_run_traces_its_training_step_once(tmp_path, monkeypatch):
         return original_call(self, inputs, *args, **kwargs)
 
     monkeypatch.setattr(PWOC3D, "__call__", counting_call)
-    train(recipe=TINY, output_dir=str(tmp_path), variant="basic", epochs=1, verbose=0, width=SMALL_WIDTH,
-          evaluate=False)
-    assert traces == ["pwoc3d_basic"]
+    train(recipe=TINY, output_dir=str(tmp_path), variant="full", staged=True, epochs=2, verbose=0,
+          width=SMALL_WIDTH, evaluate=False)
+    assert traces == ["pwoc3d_fpn", "pwoc3d_full"]
 
 
 @only_tensorflow
