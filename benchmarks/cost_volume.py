@@ -1,21 +1,22 @@
-"""Milliseconds of one cost volume, per backend: `correlation` and the product-and-sum form it replaced.
+"""Milliseconds of one cost volume, per backend, in `correlation`'s two forms.
 
 For the level-2 and level-3 shapes of a 375x1242 frame (the network runs at
 384x1280: 96x320 with 32 channels, 48x160 with 64), batch 1, r = 4, the 2D
 (81 shifts) and 1D (9 shifts) volumes are timed forward and forward plus the
 gradient with respect to both inputs, compiled as the backend does best
 (`tf.function`, `jax.jit`, PyTorch eager), median of --runs calls after one
-warm-up call. "einsum" is `pwoc3d_keras.layers.cost_volume.correlation`; "sum"
-is the same gather with the channel sum written as `sum(features * shifted)`,
-which XLA fuses with the gather into one slow loop. Each backend runs in its
-own process; the first line names the machine.
+warm-up call, in both forms of `pwoc3d_keras.layers.cost_volume.correlation`:
+"stacked" (a gather of the shifts of each row, an einsum over the channels)
+and "sliced" (a slice, a product and a channel sum per shift). These are the
+figures behind `fastest_form`, the rule `CostVolume` picks a form by; the
+whole network's frame and training step decide it, this the why. Each backend
+runs in its own process; the first line names the machine.
 
     python benchmarks/cost_volume.py [--runs 7] [--backends tensorflow jax torch]
 """
 
 import argparse
 import json
-import math
 import os
 import subprocess
 import sys
@@ -25,16 +26,6 @@ from machine import describe
 
 SHAPES = ((96, 320, 32), (48, 160, 64))
 SEARCH_RANGE = 4
-
-
-def _product_and_sum(features, warped, offsets):
-    """`correlation` with the channel sum as a product and a sum."""
-    from keras import ops
-
-    from pwoc3d_keras.layers.cost_volume import shifted_groups
-
-    costs = [ops.sum(features[:, :, :, None, :] * shifted, axis=-1) for shifted in shifted_groups(warped, offsets)]
-    return ops.concatenate(costs, axis=-1) / math.sqrt(features.shape[-1])
 
 
 def _compiled(volume, backend):
@@ -71,7 +62,7 @@ def _measure(runs):
     import keras
     import numpy as np
 
-    from pwoc3d_keras.layers.cost_volume import correlation, displacements
+    from pwoc3d_keras.layers.cost_volume import FORMS, correlation, displacements
 
     backend = keras.backend.backend()
     rng = np.random.default_rng(0)
@@ -82,16 +73,16 @@ def _measure(runs):
         for dimension in (2, 1):
             offsets = displacements(SEARCH_RANGE, dimension)
             row = {"shape": f"{height}x{width}x{channels}", "dimension": dimension}
-            for name, form in (("einsum", correlation), ("sum", _product_and_sum)):
+            for form in FORMS:
                 for kind, run in zip(("forward", "gradient"),
-                                     _compiled(lambda x, y, form=form: form(x, y, offsets), backend)):
+                                     _compiled(lambda x, y, form=form: correlation(x, y, offsets, form), backend)):
                     keras.tree.map_structure(keras.ops.convert_to_numpy, run(a, b))
                     times = []
                     for _ in range(runs):
                         start = time.perf_counter()
                         keras.tree.map_structure(keras.ops.convert_to_numpy, run(a, b))
                         times.append(time.perf_counter() - start)
-                    row[f"{name} {kind}"] = 1000 * float(np.median(times))
+                    row[f"{form} {kind}"] = 1000 * float(np.median(times))
             rows.append(row)
     print(json.dumps({"backend": backend, "rows": rows}))
 
@@ -106,9 +97,8 @@ def main():
         return _measure(args.runs)
 
     print(f"machine: {describe()}")
-    print(f"median ms of {args.runs} calls, batch 1, r = {SEARCH_RANGE}; einsum = correlation, "
-          "sum = product and sum")
-    columns = ("einsum forward", "sum forward", "einsum gradient", "sum gradient")
+    print(f"median ms of {args.runs} calls, batch 1, r = {SEARCH_RANGE}")
+    columns = ("stacked forward", "sliced forward", "stacked gradient", "sliced gradient")
     print(f"{'backend':<12}{'shape':<12}{'volume':<8}" + "".join(f"{c:>17}" for c in columns))
     for backend in args.backends:
         env = {**os.environ, "KERAS_BACKEND": backend, "TF_CPP_MIN_LOG_LEVEL": "3"}

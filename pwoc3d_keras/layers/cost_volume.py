@@ -22,7 +22,10 @@ def displacements(search_range, dimension):
     raise ValueError(f"dimension must be 1 or 2, got {dimension!r}")
 
 
-def correlation(features, warped, offsets):
+FORMS = ("stacked", "sliced")
+
+
+def correlation(features, warped, offsets, form="stacked"):
     """Scaled dot products of `features` with shifted copies of `warped`.
 
         cv[b, y, x, k] = sum_c(features[b, y, x, c] * warped[b, y + dy_k, x + dx_k, c]) / sqrt(C)
@@ -41,40 +44,69 @@ def correlation(features, warped, offsets):
     convolution (`authors_cost_volume_factor`) and the authors' weights give
     their numbers exactly.
 
-    Consecutive offsets with the same row shift `dy` are taken together
-    (`shifted_groups`): one slice of the padded rows, then one `take` gathers
-    all their column shifts, so a 2D volume is 9 such steps rather than 81
-    slices. That keeps the graph small, which is most of the compile time of
-    the whole network on TensorFlow and JAX. The sum over channels is an
-    `einsum`, a batched matrix product (one (1, C) x (C, shifts) per pixel):
-    written as a product and a sum, XLA fuses the gather into the reduction,
-    and a 375x1242 frame took 2.8 s under `jax.jit` instead of 1.1 s
-    (`benchmarks/cost_volume.py` times the two forms).
+    Two forms compute the same sums (equal but for rounding); which one is
+    faster depends on the backend and on whether a gradient follows
+    (`fastest_form`; `benchmarks/cost_volume.py` times both):
+
+    - "stacked": the offsets of one row shift `dy` are gathered together
+      (`shifted_groups`: one slice of the padded rows, one `take` of all the
+      column shifts) and the channel sum is an `einsum`, a batched matrix
+      product. A 2D volume is 9 such steps, a small graph whose gradient is
+      the fastest on every backend; XLA also runs its forward pass fastest.
+    - "sliced": one slice of the padded map per offset (`shifted_copies`),
+      multiplied with `features` and summed over the channels, as the
+      authors' code does. The forward pass is 3 to 5 times faster on
+      TensorFlow and PyTorch, whose gather copies C values at a time; the
+      gradient of 81 slices is slower on TensorFlow than the gather's.
 
     Args:
         features, warped: (batch, height, width, channels).
         offsets: list of K (dy, dx) integer pairs; the output channels follow it.
+        form: "stacked" or "sliced".
 
     Returns:
         (batch, height, width, K).
     """
-    costs = [ops.einsum("bhwc,bhwkc->bhwk", features, shifted) for shifted in shifted_groups(warped, offsets)]
+    if form == "stacked":
+        costs = [ops.einsum("bhwc,bhwkc->bhwk", features, shifted) for shifted in shifted_groups(warped, offsets)]
+    elif form == "sliced":
+        costs = [ops.sum(features * shifted, axis=-1, keepdims=True) for shifted in shifted_copies(warped, offsets)]
+    else:
+        raise ValueError(f"form must be one of {FORMS}, got {form!r}")
     return ops.concatenate(costs, axis=-1) / math.sqrt(features.shape[-1])
 
 
+def fastest_form(training):
+    """The form of `correlation` that `CostVolume` uses: "sliced" for forward passes on TensorFlow and PyTorch.
+
+    Measured on the whole network (375x1242 frame, CPU): TensorFlow's
+    compiled frame is about 1.4x faster sliced; its training step (128x256)
+    is about 1.4x slower, with a longer first trace, so training stays
+    stacked. Under `jax.jit` the stacked forward pass is faster.
+    """
+    if training or keras.backend.backend() == "jax":
+        return "stacked"
+    return "sliced"
+
+
+def _padded(warped, offsets):
+    """`warped` zero-padded so that every offset's window lies inside; with the pad above and left of it."""
+    dys = [dy for dy, _ in offsets]
+    dxs = [dx for _, dx in offsets]
+    top, bottom = max(0, -min(dys)), max(0, max(dys))
+    left, right = max(0, -min(dxs)), max(0, max(dxs))
+    return ops.pad(warped, ((0, 0), (top, bottom), (left, right), (0, 0))), top, left
+
+
 def shifted_groups(warped, offsets):
-    """The shifted copies of `warped` that `correlation` compares with, one tensor per row shift.
+    """The shifted copies of `warped` that the stacked `correlation` compares with, one tensor per row shift.
 
     For each run of consecutive offsets with the same `dy` (in order), a
     (batch, height, width, shifts, channels) tensor holding
     `warped[b, y + dy, x + dx, c]` for the run's `dx`, zero outside the map:
     one slice of the padded rows, then one `take` of all the column shifts.
     """
-    dys = [dy for dy, _ in offsets]
-    dxs = [dx for _, dx in offsets]
-    top, bottom = max(0, -min(dys)), max(0, max(dys))
-    left, right = max(0, -min(dxs)), max(0, max(dxs))
-    padded = ops.pad(warped, ((0, 0), (top, bottom), (left, right), (0, 0)))
+    padded, top, left = _padded(warped, offsets)
     shape = ops.shape(warped)
     height, width = shape[1], shape[2]
     columns = ops.arange(width)[:, None]
@@ -82,6 +114,20 @@ def shifted_groups(warped, offsets):
         rows = padded[:, top + dy : top + dy + height]
         shifts = ops.convert_to_tensor([left + dx for _, dx in run])
         yield ops.take(rows, columns + shifts[None, :], axis=2)
+
+
+def shifted_copies(warped, offsets):
+    """The shifted copies of `warped` that the sliced `correlation` compares with, one per offset.
+
+    For each offset, (batch, height, width, channels) holding
+    `warped[b, y + dy, x + dx, c]`, zero outside the map: a slice of the
+    padded map.
+    """
+    padded, top, left = _padded(warped, offsets)
+    shape = ops.shape(warped)
+    height, width = shape[1], shape[2]
+    for dy, dx in offsets:
+        yield padded[:, top + dy : top + dy + height, left + dx : left + dx + width]
 
 
 def authors_cost_volume_factor(channels, offsets):
@@ -98,7 +144,8 @@ class CostVolume(keras.layers.Layer):
 
     Inputs: `[features, warped]`, both (batch, height, width, channels).
     Output: (batch, height, width, 2r + 1) or (batch, height, width, (2r + 1)**2),
-    float32. See `correlation` for the maths.
+    float32. See `correlation` for the maths and its two forms; a call with
+    `training=True` computes the stacked one, other calls `fastest_form`'s.
 
     Float32 under every network dtype policy (unless `dtype` is given): each
     cost is a sum of C products that largely cancel, and bfloat16 keeps 8
@@ -111,9 +158,9 @@ class CostVolume(keras.layers.Layer):
         self.dimension = int(dimension)
         self.offsets = displacements(self.search_range, self.dimension)
 
-    def call(self, inputs):
+    def call(self, inputs, training=None):
         features, warped = inputs
-        return correlation(features, warped, self.offsets)
+        return correlation(features, warped, self.offsets, form=fastest_form(training))
 
     def compute_output_shape(self, input_shape):
         return tuple(input_shape[0][:3]) + (len(self.offsets),)

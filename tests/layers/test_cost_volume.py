@@ -14,10 +14,12 @@ from keras import ops
 
 from backend_gradients import central_differences, gradient
 from pwoc3d_keras.layers.cost_volume import (
+    FORMS,
     CostVolume,
     authors_cost_volume_factor,
     correlation,
     displacements,
+    fastest_form,
 )
 from round_trip import assert_layer_round_trips
 
@@ -63,21 +65,43 @@ def _reference(dimension, features, warped, search_range):
     return mean_over_k * count * np.sqrt(features.shape[-1])
 
 
-def _cost_volume(features, warped, search_range, dimension):
+def _cost_volume(features, warped, search_range, dimension, training=None):
     layer = CostVolume(search_range=search_range, dimension=dimension)
     inputs = [ops.convert_to_tensor(features), ops.convert_to_tensor(warped)]
-    return ops.convert_to_numpy(layer(inputs))
+    return ops.convert_to_numpy(layer(inputs, training=training))
 
 
+@pytest.mark.parametrize("form", FORMS)
 @pytest.mark.parametrize("search_range", [4, 2])
 @pytest.mark.parametrize("dimension", [1, 2])
-def test_matches_numpy_loop(dimension, search_range):
+def test_matches_numpy_loop(dimension, search_range, form):
     rng = np.random.default_rng(dimension * 10 + search_range)
     # Fewer rows than the 2D search reaches, so some offsets see no pixel at all.
     features, warped = rng.normal(size=(2, 2, 5, 11, 3)).astype(np.float32)
     expected = _reference(dimension, features, warped, search_range)
-    volume = _cost_volume(features, warped, search_range, dimension)
-    np.testing.assert_allclose(volume, expected, atol=1e-5)
+    offsets = displacements(search_range, dimension)
+    volume = correlation(ops.convert_to_tensor(features), ops.convert_to_tensor(warped), offsets, form=form)
+    np.testing.assert_allclose(ops.convert_to_numpy(volume), expected, atol=1e-5)
+
+
+@pytest.mark.parametrize("training", [True, False, None])
+def test_the_layer_computes_the_loop_in_training_and_inference(training):
+    rng = np.random.default_rng(3)
+    features, warped = rng.normal(size=(2, 1, 6, 13, 8)).astype(np.float32)
+    volume = _cost_volume(features, warped, 4, 2, training=training)
+    np.testing.assert_allclose(volume, _reference(2, features, warped, 4), atol=1e-5)
+
+
+def test_training_takes_the_stacked_form_and_inference_the_backends_faster_one():
+    assert fastest_form(True) == "stacked"
+    expected = "stacked" if keras.backend.backend() == "jax" else "sliced"
+    assert fastest_form(False) == fastest_form(None) == expected
+
+
+def test_an_unknown_form_is_refused():
+    features = ops.zeros((1, 2, 3, 4))
+    with pytest.raises(ValueError, match="form must be one of \\('stacked', 'sliced'\\), got 'dense'"):
+        correlation(features, features, displacements(1, 1), form="dense")
 
 
 @pytest.mark.parametrize("dimension", [1, 2])
@@ -127,9 +151,10 @@ def test_displacements_rejects_a_third_dimension():
         displacements(4, 3)
 
 
+@pytest.mark.parametrize("form", FORMS)
 @pytest.mark.parametrize("argument", ["features", "warped"])
 @pytest.mark.parametrize("dimension", [1, 2])
-def test_gradient_matches_finite_differences(dimension, argument):
+def test_gradient_matches_finite_differences(dimension, argument, form):
     rng = np.random.default_rng(7)
     features, warped = rng.normal(size=(2, 1, 3, 4, 2)).astype(np.float32)
     offsets = displacements(2, dimension)
@@ -138,12 +163,12 @@ def test_gradient_matches_finite_differences(dimension, argument):
         point, other = features, ops.convert_to_tensor(warped)
 
         def fn(tensor):
-            return ops.sum(correlation(tensor, other, offsets) * weights)
+            return ops.sum(correlation(tensor, other, offsets, form=form) * weights)
     else:
         point, other = warped, ops.convert_to_tensor(features)
 
         def fn(tensor):
-            return ops.sum(correlation(other, tensor, offsets) * weights)
+            return ops.sum(correlation(other, tensor, offsets, form=form) * weights)
 
     np.testing.assert_allclose(gradient(fn, point), central_differences(fn, point, 1e-2), atol=1e-4)
 
