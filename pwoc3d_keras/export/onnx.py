@@ -7,6 +7,7 @@ from pwoc3d_keras.export.serving import (
     require_tensorflow,
     serving_outputs,
 )
+from pwoc3d_keras.layers.cost_volume import cost_volume_form
 
 # Opset 17 is read by every onnxruntime since 1.11 and by TensorRT 8.5+.
 DEFAULT_OPSET = 17
@@ -23,7 +24,9 @@ def write_onnx(model, path, opset=DEFAULT_OPSET):
     not understand Keras 3 models). Inputs are named after the images, with
     dynamic batch, height and width; outputs "scene_flow" (and "occlusion"),
     see `pwoc3d_keras.export.serving`; the convolutions compute in the model's
-    policy, one of `ONNX_POLICIES`. Needs the TensorFlow backend.
+    policy, one of `ONNX_POLICIES`; the cost volumes are computed in their
+    stacked form (`pwoc3d_keras.layers.cost_volume.cost_volume_form`). Needs
+    the TensorFlow backend.
     """
     import tensorflow as tf
     import tf2onnx
@@ -39,4 +42,6 @@ def write_onnx(model, path, opset=DEFAULT_OPSET):
     def serve(*images):
         return serving_outputs(model, dict(zip(IMAGE_KEYS, images)))
 
-    tf2onnx.convert.from_function(serve, input_signature=signature, opset=opset, output_path=path)
+    # The sliced cost volumes take tf2onnx three times as long and run no faster in onnxruntime.
+    with cost_volume_form("stacked"):
+        tf2onnx.convert.from_function(serve, input_signature=signature, opset=opset, output_path=path)

@@ -1,5 +1,7 @@
 """The cost volume (correlation) between left-t features and warped features."""
 
+import contextlib
+import contextvars
 import itertools
 import math
 
@@ -76,14 +78,38 @@ def correlation(features, warped, offsets, form="stacked"):
     return ops.concatenate(costs, axis=-1) / math.sqrt(features.shape[-1])
 
 
+_FORM = contextvars.ContextVar("cost_volume_form", default=None)
+
+
+@contextlib.contextmanager
+def cost_volume_form(form):
+    """Make every `CostVolume` called (or traced) inside compute in `form`, whatever `fastest_form` says.
+
+    The ONNX export traces under `cost_volume_form("stacked")`: tf2onnx
+    converted the sliced graph in 319 s against 112 s, and onnxruntime ran
+    the two files at the same speed (a 375x1242 frame, median of 15: 1.64
+    and 1.55 s).
+    """
+    if form not in FORMS:
+        raise ValueError(f"form must be one of {FORMS}, got {form!r}")
+    token = _FORM.set(form)
+    try:
+        yield
+    finally:
+        _FORM.reset(token)
+
+
 def fastest_form(training):
     """The form of `correlation` that `CostVolume` uses: "sliced" for forward passes on TensorFlow and PyTorch.
 
     Measured on the whole network (375x1242 frame, CPU): TensorFlow's
     compiled frame is about 1.4x faster sliced; its training step (128x256)
     is about 1.4x slower, with a longer first trace, so training stays
-    stacked. Under `jax.jit` the stacked forward pass is faster.
+    stacked. Under `jax.jit` the stacked forward pass is faster. Inside
+    `cost_volume_form` its form wins.
     """
+    if _FORM.get() is not None:
+        return _FORM.get()
     if training or keras.backend.backend() == "jax":
         return "stacked"
     return "sliced"

@@ -1,7 +1,10 @@
 """ONNX export: onnxruntime reproduces the Keras model at three sizes, one a multiple of neither 64 nor 2."""
 
+import collections
+
 import keras
 import numpy as np
+import onnx
 import onnxruntime
 import pytest
 
@@ -32,6 +35,13 @@ def test_inputs_are_named_with_dynamic_batch_and_size(session):
         assert [isinstance(side, str) for side in spec.shape] == [True, True, True, False]
         assert spec.shape[3] == 3
     assert sorted(o.name for o in session.get_outputs()) == ["occlusion", "scene_flow"]
+
+
+def test_the_cost_volumes_are_exported_in_their_stacked_form(onnx_file):
+    """Per-offset channel sums (the sliced form, 81 ReduceSum a 2D volume) take tf2onnx three times as long."""
+    ops = collections.Counter(node.op_type for node in onnx.load(str(onnx_file)).graph.node)
+    assert ops["ReduceSum"] == 0
+    assert ops["MatMul"] > 0
 
 
 @pytest.mark.parametrize("case", CASES)

@@ -18,6 +18,7 @@ from pwoc3d_keras.layers.cost_volume import (
     CostVolume,
     authors_cost_volume_factor,
     correlation,
+    cost_volume_form,
     displacements,
     fastest_form,
 )
@@ -98,7 +99,18 @@ def test_training_takes_the_stacked_form_and_inference_the_backends_faster_one()
     assert fastest_form(False) == fastest_form(None) == expected
 
 
+@pytest.mark.parametrize("form", FORMS)
+def test_a_form_asked_for_wins_over_the_rule_and_ends_with_its_context(form):
+    rule = fastest_form(False)
+    with cost_volume_form(form):
+        assert fastest_form(True) == fastest_form(False) == form
+    assert (fastest_form(True), fastest_form(False)) == ("stacked", rule)
+
+
 def test_an_unknown_form_is_refused():
+    with pytest.raises(ValueError, match="form must be one of"):
+        with cost_volume_form("dense"):
+            pass
     features = ops.zeros((1, 2, 3, 4))
     with pytest.raises(ValueError, match="form must be one of \\('stacked', 'sliced'\\), got 'dense'"):
         correlation(features, features, displacements(1, 1), form="dense")
