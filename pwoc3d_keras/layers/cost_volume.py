@@ -53,13 +53,15 @@ def correlation(features, warped, offsets, form="stacked"):
     - "stacked": the offsets of one row shift `dy` are gathered together
       (`shifted_groups`: one slice of the padded rows, one `take` of all the
       column shifts) and the channel sum is an `einsum`, a batched matrix
-      product. A 2D volume is 9 such steps, a small graph whose gradient is
-      the fastest on every backend; XLA also runs its forward pass fastest.
+      product. A 2D volume is 9 such steps, a small graph; TensorFlow
+      trains it faster than the sliced form, and XLA runs its forward pass
+      faster.
     - "sliced": one slice of the padded map per offset (`shifted_copies`),
       multiplied with `features` and summed over the channels, as the
-      authors' code does. The forward pass is 3 to 5 times faster on
-      TensorFlow and PyTorch, whose gather copies C values at a time; the
-      gradient of 81 slices is slower on TensorFlow than the gather's.
+      authors' code does. At the level-2 size its forward pass is 3 to 5
+      times faster on TensorFlow and PyTorch, whose gather copies C values
+      at a time; on TensorFlow the gradient of 81 slices (81 padded maps to
+      add up) is slower than the gather's.
 
     Args:
         features, warped: (batch, height, width, channels).
@@ -170,8 +172,8 @@ class CostVolume(keras.layers.Layer):
 
     Inputs: `[features, warped]`, both (batch, height, width, channels).
     Output: (batch, height, width, 2r + 1) or (batch, height, width, (2r + 1)**2),
-    float32. See `correlation` for the maths and its two forms; a call with
-    `training=True` computes the stacked one, other calls `fastest_form`'s.
+    float32. See `correlation` for the maths and its two forms; a call
+    computes the one `fastest_form(training)` names.
 
     Float32 under every network dtype policy (unless `dtype` is given): each
     cost is a sum of C products that largely cancel, and bfloat16 keeps 8
