@@ -110,8 +110,9 @@ def fastest_form(training):
     stacked. Under `jax.jit` the stacked forward pass is faster. Inside
     `cost_volume_form` its form wins.
     """
-    if _FORM.get() is not None:
-        return _FORM.get()
+    asked = _FORM.get()
+    if asked is not None:
+        return asked
     if training or keras.backend.backend() == "jax":
         return "stacked"
     return "sliced"
