@@ -3,8 +3,9 @@
 Design. The SavedModel and the ONNX file are both TensorFlow graphs traced
 from one `tf.function` (see `serving`), whatever backend the caller runs:
 
-- TensorFlow backend: traced in-process (`keras.export.ExportArchive`;
-  ONNX through `tf2onnx.convert.from_function`).
+- TensorFlow backend: traced in-process, once (the SavedModel through
+  `tf.saved_model.save` of that one trace, ONNX through
+  `tf2onnx.convert.from_function`).
 - JAX or PyTorch backend: the model is saved as a backend-agnostic `.keras`
   file and a child process, `KERAS_BACKEND=tensorflow python -m
   pwoc3d_keras.export`, loads it and writes the export. JAX could export

@@ -3,8 +3,6 @@
 import errno
 import os
 
-import keras
-
 from pwoc3d_keras.export.serving import (
     checked_images,
     input_specs,
@@ -34,16 +32,17 @@ def write_saved_model(model, path):
 
     require_tensorflow("SavedModel export")
     require_pwoc3d(model)
-    archive = keras.export.ExportArchive()
-    archive.track(model)
-
-    @tf.function(input_signature=[input_specs(shape=None)])
-    def serve(images):
-        return serving_outputs(model, checked_images(images))
-
-    archive.add_endpoint(SIGNATURE, serve)
+    serve = tf.function(lambda images: serving_outputs(model, checked_images(images)),
+                        input_signature=[input_specs(shape=None)], autograph=False)
+    # The signature is given as the one concrete function it is: tf.saved_model
+    # then writes that trace. Given the tf.function (as keras.export.ExportArchive
+    # attaches it), saving traces the whole network again, and tracking the
+    # Keras model traces each of its functional parts' default signatures too.
+    root = tf.Module()
+    root.model_variables = [variable.value for variable in model.variables]
+    signatures = {SIGNATURE: serve.get_concrete_function()}
     try:
-        archive.write_out(path, verbose=False)
+        tf.saved_model.save(root, os.fspath(path), signatures=signatures)
     except tf.errors.ResourceExhaustedError as error:
         # TensorFlow's file writers report a full disk with their own error
         # type, without an errno: made an OSError, it is a StorageError.
