@@ -10,6 +10,11 @@ networks, small images, in-process CLIs); `--run-large` adds the tests marked
 subprocess CLIs, kills and full disks), `--run-extra-large` adds those marked
 `extra_large` (several processes, whole CLI training runs) and the large
 ones. Select one tier alone with `-m large` or `-m extra_large`.
+
+`@pytest.mark.large_under("jax")` puts a default-tier test in the large tier
+under the backends named: JAX compiles every new step and shape, so a test
+that trains or predicts at several shapes takes 3-8 times its TensorFlow time
+there; it still runs on every backend, the slow one in the slower tier.
 """
 
 import atexit
@@ -51,7 +56,15 @@ def pytest_addoption(parser):
                           "and those marked large")
 
 
+# Selection by marker (`-m`, as tests/run_all_backends.sh selects a tier) runs
+# after this hook, so the tier given here is the tier a test is selected in.
+@pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
+    backend = os.environ["KERAS_BACKEND"]
+    for item in items:
+        marker = item.get_closest_marker("large_under")
+        if marker is not None and backend in marker.args:
+            item.add_marker(pytest.mark.large)
     extra_large = config.getoption("--run-extra-large")
     enabled = {"large": extra_large or config.getoption("--run-large"), "extra_large": extra_large}
     for item in items:

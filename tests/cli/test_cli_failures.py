@@ -101,6 +101,7 @@ def test_an_output_that_is_a_file_exits_2_before_the_model_is_read(tmp_path, cap
 
 
 @pytest.mark.multibackend
+@pytest.mark.large_under("jax")
 def test_a_truncated_backup_names_itself_and_what_to_delete(tmp_path, capsys, weights):
     """Issue 11's repro: a backup that Keras' BackupAndRestore wrote in place, cut short by a kill."""
     run = tmp_path / "run"

@@ -180,6 +180,7 @@ def _smooth_image(rng, height, width):
 
 
 @pytest.mark.multibackend
+@pytest.mark.large_under("jax")
 def test_kitti_testing_folder_of_two_sizes_to_sfl_and_submission(tmp_path, small_model_file, capsys):
     rng = np.random.default_rng(0)
     testing = tmp_path / "kitti" / "testing"

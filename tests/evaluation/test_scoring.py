@@ -17,6 +17,7 @@ def scenes():
     return dataset_split("synthetic", "val", synthetic_shape=(2, 64, 128))
 
 
+@pytest.mark.large_under("jax")
 def test_a_fresh_full_model_scores_chance_occlusion(scenes):
     """Its masks are one constant (sigmoid(2)), so each mask's AUC is 1/2 and its best F1 predicts all occluded."""
     results = score(small_model("full"), scenes, verbose=0)

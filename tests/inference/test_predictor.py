@@ -32,6 +32,7 @@ def _samples(sizes):
 
 
 @pytest.mark.multibackend
+@pytest.mark.large_under("jax")
 def test_batched_prediction_equals_one_by_one(model):
     # 70x130 runs at 64x128 as the others do, so JAX compiles the network's
     # operations for one size only; the sizes still differ, as batches must.
@@ -66,6 +67,7 @@ def _eager_outputs(model, sample):
 
 
 @pytest.mark.multibackend
+@pytest.mark.large_under("jax")
 def test_compiled_batches_give_the_eager_numbers_and_follow_the_weights(model, monkeypatch):
     """After a size's eager batches (`EAGER_BATCHES`) the compiled call runs: same outputs, current weights."""
     compiled_runs = []

@@ -63,6 +63,7 @@ def test_the_policy_reaches_every_convolution(policy):
 
 
 @pytest.mark.parametrize("policy", sorted(MIXED))
+@pytest.mark.large_under("jax")
 def test_warps_cost_volumes_resizes_and_outputs_stay_float32(policy):
     model = small_model("full", dtype_policy=policy)
     islands = [layer for layer in all_layers(model) if isinstance(layer, ISLANDS)]
@@ -153,6 +154,7 @@ def test_half_precision_stays_within_its_bound_of_float32(policy, recipe_checkpo
 
 
 @pytest.mark.parametrize("policy", sorted(MIXED))
+@pytest.mark.large_under("jax")
 def test_fit_lowers_the_loss(policy):
     """Ten steps on one fixed 64x64 batch at a high rate overfit it; float16 gets loss scaling."""
     keras.utils.set_random_seed(0)

@@ -63,6 +63,7 @@ def test_trainable_parameters(variant, count):
     assert sum(int(np.prod(w.shape)) for w in model.trainable_weights) == count
 
 
+@pytest.mark.large_under("jax")
 def test_outputs_and_their_shapes():
     outputs = small_model()(random_images(batch=2, height=70, width=130))
     assert tuple(outputs[PRED_SCENE_FLOW].shape) == (2, 70, 130, 4)
@@ -172,6 +173,7 @@ def test_layer_returns_all_outputs_on_request():
     assert PWOC3DLayer.from_config(layer.get_config()).return_all
 
 
+@pytest.mark.large_under("jax")
 def test_width_scales_the_hidden_channels_and_keeps_the_outputs(small):
     full_width = PWOC3D(PWOC3DConfig())
     assert small.count_params() < full_width.count_params() / 10

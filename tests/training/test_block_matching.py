@@ -50,6 +50,7 @@ def test_best_offsets_find_the_minimum_of_a_paraboloid_to_a_sub_pixel():
     np.testing.assert_allclose(found[0, 2, 2], [1.0, 2.0], atol=0.5)
 
 
+@pytest.mark.large_under("jax")
 def test_the_search_target_finds_a_known_motion_in_each_view():
     # Texture in 4 x 4 blocks plus fine noise; shifts by multiples of 4 px, so that
     # the level-2 images are the same texture shifted by whole pixels.

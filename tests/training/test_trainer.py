@@ -203,6 +203,7 @@ def _log_epochs(output_dir):
 
 
 @pytest.mark.multibackend
+@pytest.mark.large_under("jax")
 def test_interrupted_run_resumes_at_the_next_epoch(tmp_path):
     common = dict(recipe=TINY, output_dir=str(tmp_path), variant="basic", verbose=0, run_eagerly=FEW_STEPS_EAGERLY,
                   width=SMALL_WIDTH, evaluate=False)
@@ -319,6 +320,7 @@ def test_a_staged_run_out_of_its_first_share_still_trains_the_full_model(tmp_pat
 
 
 @pytest.mark.multibackend
+@pytest.mark.large_under("jax")
 def test_an_occlusion_loss_trains_the_masks_on_the_true_ones_and_the_fpn_stage_goes_without(tmp_path):
     recipe = dataclasses.replace(TINY, occlusion_loss_weight=0.5)
     report = train(recipe=recipe, output_dir=str(tmp_path), variant="full", staged=False, epochs=1, verbose=0,
