@@ -14,6 +14,10 @@ alike):
   the images, the frame, writing the results;
 - `python -c pass`, the interpreter's own start and exit.
 
+`--onnx FILE...` adds a row per ONNX export (`pwoc3d export --format onnx`,
+float32 or int8): the same command and steps with the file as its network,
+which onnxruntime runs and for which no Keras is imported.
+
 It prints the median, minimum and maximum of each over the rounds (the first
 round meets a cold file cache, so read the median). The frame is a scene
 rendered by the built-in synthetic scenes; the weights are a random
@@ -22,6 +26,7 @@ cost does not depend on the weights' values). The first line names the
 machine.
 
 Usage: python benchmarks/cold_start.py [--rounds 3] [--backends tensorflow jax torch] [--weights W]
+       [--onnx pwoc3d.onnx pwoc3d-int8.onnx]
 """
 
 import argparse
@@ -36,7 +41,7 @@ import time
 from machine import describe
 
 HEIGHT, WIDTH = 375, 1242
-STEPS = ("import keras and its backend", "import pwoc3d_keras", "build the network, read the weights",
+STEPS = ("import keras and its backend (or onnxruntime)", "import pwoc3d_keras", "build the network, read the weights",
          "read the images", "the frame", "write the results")
 
 
@@ -70,15 +75,17 @@ def _steps(weights, images, output):
         seconds[step] = now - start
         start = now
 
-    import keras  # noqa: F401
+    if weights.endswith(".onnx"):
+        import onnxruntime  # noqa: F401
+    else:
+        import keras  # noqa: F401
 
     done(STEPS[0])
     from pwoc3d_keras.inference import OutputOptions, Predictor, discover_samples, read_sample, write_outputs
-    from pwoc3d_keras.models import load_pwoc3d
+    from pwoc3d_keras.inference.predictor import load_network
 
     done(STEPS[1])
-    model = load_pwoc3d(weights)
-    predictor = Predictor(model)
+    predictor = Predictor(load_network(weights))
     done(STEPS[2])
     (sample,) = discover_samples(images)
     loaded = read_sample(sample)
@@ -105,6 +112,8 @@ def main():
     parser.add_argument("--rounds", type=int, default=3, help="runs of each row per backend (default 3)")
     parser.add_argument("--backends", nargs="+", default=["tensorflow", "jax", "torch"])
     parser.add_argument("--weights", help="weights to load (default: a random initialisation)")
+    parser.add_argument("--onnx", nargs="+", default=[], metavar="FILE",
+                        help="ONNX exports to time too, run by onnxruntime (pwoc3d export --format onnx)")
     parser.add_argument("--steps", nargs=3, metavar=("WEIGHTS", "IMAGES", "OUTPUT"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.steps:
@@ -114,26 +123,29 @@ def main():
     print(f"machine: {describe()}")
     with tempfile.TemporaryDirectory(prefix="pwoc3d-cold-start-") as folder:
         weights, images = _write_inputs(folder, args.weights)
-        rows = {backend: {"command": [], "interpreter": [], **{step: [] for step in STEPS}}
-                for backend in args.backends}
+        # (row name, KERAS_BACKEND, the network the command is given)
+        runs = [(backend, backend, weights) for backend in args.backends]
+        runs += [(os.path.basename(path), "tensorflow", os.path.abspath(path)) for path in args.onnx]
+        rows = {name: {"command": [], "interpreter": [], **{step: [] for step in STEPS}} for name, _, _ in runs}
         for _ in range(args.rounds):
-            for backend in args.backends:
+            for name, backend, network in runs:
                 env = {**os.environ, "KERAS_BACKEND": backend, "TF_CPP_MIN_LOG_LEVEL": "2"}
-                output = os.path.join(folder, f"out-{backend}")
-                row = rows[backend]
-                row["command"].append(_timed([sys.executable, "-m", "pwoc3d_keras.cli", "predict", weights,
+                output = os.path.join(folder, f"out-{name}")
+                row = rows[name]
+                row["command"].append(_timed([sys.executable, "-m", "pwoc3d_keras.cli", "predict", network,
                                               *images, "-o", output, "--overwrite"], env)[0])
-                _, printed = _timed([sys.executable, __file__, "--steps", weights, os.pathsep.join(images),
+                _, printed = _timed([sys.executable, __file__, "--steps", network, os.pathsep.join(images),
                                      output + "-steps"], env)
                 for step, seconds in json.loads(printed.strip().splitlines()[-1]).items():
                     row[step].append(seconds)
                 row["interpreter"].append(_timed([sys.executable, "-c", "pass"], env)[0])
     print(f"one {HEIGHT}x{WIDTH} frame, float32, batch 1; seconds over {args.rounds} rounds, backends interleaved")
-    print(f"{'backend':<12}{'row':<40}{'median':>8}{'min':>8}{'max':>8}")
-    for backend, row in rows.items():
+    print(f"{'network':<20}{'row':<48}{'median':>8}{'min':>8}{'max':>8}")
+    for network, row in rows.items():
         for name, values in row.items():
             label = "the whole command, wall" if name == "command" else name
-            print(f"{backend:<12}{label:<40}{statistics.median(values):>8.2f}{min(values):>8.2f}{max(values):>8.2f}")
+            print(f"{network:<20}{label:<48}{statistics.median(values):>8.2f}{min(values):>8.2f}"
+                  f"{max(values):>8.2f}")
 
 
 if __name__ == "__main__":

@@ -12,6 +12,15 @@ PYRAMID_LEVELS = (6, 5, 4, 3, 2)
 # level must hold at least one pixel, so this is also the smallest input side.
 SIZE_MULTIPLE = 64
 
+
+def network_side(side):
+    """The side (an int) the network runs an input side at: the nearest multiple of SIZE_MULTIPLE.
+
+    Half to even (Python's `round`, like the authors' `tf.round`): 160 px runs at 128.
+    `layers.preprocessing.network_size` applies it to tensors too.
+    """
+    return round(side / SIZE_MULTIPLE) * SIZE_MULTIPLE
+
 # Flow larger than this in |u| or |v| marks "unknown" (the .sfl / Middlebury convention).
 UNKNOWN_FLOW_THRESHOLD = 1e9
 

@@ -138,6 +138,15 @@ def recipe_model(recipe_checkpoint):
 
 
 @pytest.fixture(scope="session")
+def onnx_file(recipe_checkpoint, tmp_path_factory):
+    """The float32 ONNX export of the recipe checkpoint's full model (tf2onnx takes minutes: made once)."""
+    from pwoc3d_keras.export import export_pwoc3d
+
+    return export_pwoc3d(recipe_checkpoint("occ"), tmp_path_factory.mktemp("onnx") / "pwoc3d.onnx", format="onnx",
+                         verbose=False)
+
+
+@pytest.fixture(scope="session")
 def recipe_scenes():
     """Scene name -> its four images, a batch of one keyed by IMAGE_KEYS (PNG / 255)."""
     return {scene: recipe.scene_images(scene) for scene in recipe.SCENES}

@@ -70,11 +70,14 @@ def dtype_policy(args, runs_here=True):
     `runs_here`: False for a model that runs elsewhere (an export).
     """
     from pwoc3d_keras.constants import PRECISIONS
-    from pwoc3d_keras.models.precision import slow_bfloat16_reason
 
-    reason = slow_bfloat16_reason() if runs_here and args.precision == "bfloat16" else None
-    if reason:
-        print(f"pwoc3d: warning: {reason}", file=sys.stderr)
+    if runs_here and args.precision == "bfloat16":
+        # Imports Keras: not for the other precisions, which an ONNX file's command runs without it.
+        from pwoc3d_keras.models.precision import slow_bfloat16_reason
+
+        reason = slow_bfloat16_reason()
+        if reason:
+            print(f"pwoc3d: warning: {reason}", file=sys.stderr)
     return PRECISIONS[args.precision]
 
 

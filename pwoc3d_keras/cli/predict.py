@@ -59,7 +59,9 @@ def add_parser(subparsers):
     )
     parser.add_argument("weights", metavar="WEIGHTS",
                         help="a .keras model, .weights.h5 weights, an authors' checkpoint prefix, "
-                             "or a name of the published weights (kitti, ft3d; see 'pwoc3d weights')")
+                             "a name of the published weights (kitti, ft3d; see 'pwoc3d weights'), "
+                             "or an ONNX export (.onnx, from 'pwoc3d export --format onnx'), which "
+                             "onnxruntime runs without Keras: the quickest start")
     parser.add_argument("inputs", nargs="+", metavar="INPUT", help="four image files, or one folder (see inputs)")
     parser.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="folder for the results")
     parser.add_argument("--batch-size", type=whole_number, default=1, metavar="N",
@@ -84,9 +86,9 @@ def add_parser(subparsers):
 
 def run(args):
     from pwoc3d_keras.inference import OutputOptions, Predictor, check_samples, discover_samples, size_batches
+    from pwoc3d_keras.inference.predictor import load_network
     from pwoc3d_keras.io.atomic import check_output_folder
     from pwoc3d_keras.io.folder_lock import folder_lock
-    from pwoc3d_keras.models import load_pwoc3d
 
     check_output_folder(args.output, "-o")
     if args.kitti_submission:
@@ -94,7 +96,7 @@ def run(args):
     options = OutputOptions(args.output, args.kitti_submission, args.visualize, _calibration(args))
     samples = discover_samples(args.inputs)
     sizes = check_samples(samples)
-    model = load_pwoc3d(args.weights, dtype_policy=dtype_policy(args))
+    model = load_network(args.weights, dtype_policy=dtype_policy(args))
     predictor = Predictor(model, args.batch_size, scale=args.scale, max_pixels=args.max_pixels)
     # Every size is checked before the output folder is touched, so a size that cannot fit
     # stops the command before it writes anything.
@@ -107,17 +109,16 @@ def run(args):
 
 
 def _predict(args, options, samples, sizes, predictor):
-    import keras
-
+    from pwoc3d_keras.cli.progress import Progress
     from pwoc3d_keras.inference import ImageSamples, existing_files, size_batches, write_outputs
 
-    existing = existing_files(options, [sample.name for sample in samples], _has_occlusion(predictor.model))
+    existing = existing_files(options, [sample.name for sample in samples], PRED_OCCLUSION in predictor.output_keys)
     if existing and not args.overwrite:
         shown = ", ".join(existing[:3]) + (f" and {len(existing) - 3} more" if len(existing) > 3 else "")
         raise FileExistsError(f"{shown} exist; pass --overwrite to replace them")
 
     images = ImageSamples(samples)
-    progress = keras.utils.Progbar(len(samples), unit_name="sample")
+    progress = Progress(len(samples), "sample")
     done = 0
     for batch in size_batches(sizes, args.batch_size):
         names = [samples[i].name for i in batch]
@@ -164,6 +165,3 @@ def _calibration(args):
             raise PWOC3DError(f"{flag} must be positive, got {manual[flag]}")
     return StereoCalibration(args.focal, tuple(args.principal_point), args.baseline)
 
-
-def _has_occlusion(model):
-    return isinstance(model.output, dict) and PRED_OCCLUSION in model.output

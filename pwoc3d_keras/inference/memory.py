@@ -4,20 +4,21 @@ A prediction's peak resident memory grows with the pixels of the frames and
 with those the network runs at (their size, or a smaller one, rounded to
 multiples of 64), times the batch:
 
-    peak ~ RUNTIME_BYTES[backend] + weights
-           + batch * (H * W * INPUT_BYTES_PER_PIXEL + h64 * w64 * BYTES_PER_PIXEL[backend][compute dtype])
+    peak ~ RUNTIME_BYTES[runtime] + weights
+           + batch * (H * W * INPUT_BYTES_PER_PIXEL + h64 * w64 * BYTES_PER_PIXEL[runtime][compute dtype])
 
-The constants come from peaks of the full variant measured with
-`benchmarks/memory.py` (the table in docs/inference.md); the other variants
-and narrower networks need less, so the estimate bounds them too.
+The runtime is the Keras backend of a Keras model, or onnxruntime for an
+`OnnxNetwork`. The constants come from peaks of the full variant measured
+with `benchmarks/memory.py` (the table in docs/inference.md); the other
+variants and narrower networks need less, so the estimate bounds them too.
 """
 
 import math
 import os
 
-import keras
-
-from pwoc3d_keras.layers.preprocessing import network_size
+from pwoc3d_keras.constants import network_side
+from pwoc3d_keras.inference.onnx_network import RUNTIME as ONNX_RUNTIME
+from pwoc3d_keras.inference.onnx_network import OnnxNetwork
 
 GIB = 2**30
 # Measured peaks (benchmarks/memory.py, full variant, three sizes from 0.47 to 2.65 megapixels, and
@@ -27,7 +28,10 @@ GIB = 2**30
 # call, which a Predictor makes from the first batch (`predictor.EAGER_BATCHES`): XLA holds more
 # activations at once than the eager operations did (about twice the peak per pixel).
 # Memory of the backend's runtime and the package, before any frame.
-RUNTIME_BYTES = {"tensorflow": int(0.85 * GIB), "jax": int(1.4 * GIB), "torch": int(0.75 * GIB)}
+# onnxruntime's (an `OnnxNetwork`): the fits of its float32 and int8 exports' peaks (a 2-core AMD EPYC)
+# had 0.04-0.15 GiB at no pixels and 551 (float32) to 831 (int8) bytes a pixel, the frames included.
+RUNTIME_BYTES = {"tensorflow": int(0.85 * GIB), "jax": int(1.4 * GIB), "torch": int(0.75 * GIB),
+                 "onnxruntime": int(0.3 * GIB)}
 # What a frame costs at its own size, whatever size the network runs at: the four images decoded
 # and as float32 (4 x 3 x (1 + 4) bytes), the scene flow brought back and written (2 x 16), margin.
 INPUT_BYTES_PER_PIXEL = 128
@@ -37,25 +41,36 @@ BYTES_PER_PIXEL = {
     "tensorflow": {"float32": 896, "bfloat16": 640, "float16": 896},
     "jax": {"float32": 1568, "bfloat16": 1568, "float16": 1568},
     "torch": {"float32": 768, "bfloat16": 576, "float16": 768},
+    "onnxruntime": {"float32": 800},
 }
 
 
 def network_pixels(height, width):
-    """Pixels of the size the network runs at (`layers.preprocessing.network_size`)."""
-    network_height, network_width = network_size(height, width)
-    return network_height * network_width
+    """Pixels of the size the network runs at (`constants.network_side`)."""
+    return network_side(height) * network_side(width)
+
+
+def _runtime(model):
+    """(runtime, compute dtype, weight bytes) of a Keras model or an `OnnxNetwork`."""
+    if isinstance(model, OnnxNetwork):
+        # An int8 export's activations between its convolutions stay float32.
+        return ONNX_RUNTIME, "float32", model.weight_bytes
+    import keras
+
+    dtype = keras.dtype_policies.get(model.dtype_policy).compute_dtype
+    return keras.backend.backend(), dtype, sum(math.prod(weight.shape) * 4 for weight in model.weights)
 
 
 def fixed_bytes(model):
     """The part of the peak that does not grow with the frame: the runtime and the weights."""
-    weights = sum(math.prod(weight.shape) * 4 for weight in model.weights)
-    return int(RUNTIME_BYTES[keras.backend.backend()] + weights)
+    runtime, _, weights = _runtime(model)
+    return int(RUNTIME_BYTES[runtime] + weights)
 
 
 def bytes_per_pixel(model):
-    """Peak activation bytes per network pixel of one frame, for `model`'s backend and compute dtype."""
-    dtype = keras.dtype_policies.get(model.dtype_policy).compute_dtype
-    return BYTES_PER_PIXEL[keras.backend.backend()][dtype]
+    """Peak activation bytes per network pixel of one frame, for `model`'s runtime and compute dtype."""
+    runtime, dtype, _ = _runtime(model)
+    return BYTES_PER_PIXEL[runtime][dtype]
 
 
 def frame_bytes(model, height, width, batch_size=1, run_size=None):

@@ -4,15 +4,20 @@ import collections
 import contextlib
 import math
 
+import os
+
 import cv2
-import keras
 import numpy as np
 
 from pwoc3d_keras.constants import SIZE_MULTIPLE
 from pwoc3d_keras.contract import IMAGE_KEYS, PRED_OCCLUSION, PRED_SCENE_FLOW
 from pwoc3d_keras.errors import PWOC3DError
 from pwoc3d_keras.inference import memory
-from pwoc3d_keras.models import load_pwoc3d
+from pwoc3d_keras.inference.onnx_network import OnnxNetwork
+
+# Keras is imported where a Keras model is called, not here: a Predictor of an
+# ONNX file (`OnnxNetwork`) runs without Keras and its backend, whose import is
+# most of a one-frame command's time.
 
 
 # How many batches of one run size a Predictor runs eagerly before it compiles
@@ -27,6 +32,22 @@ from pwoc3d_keras.models import load_pwoc3d
 # compiles at once. PyTorch runs eagerly (`torch.compile` of the network had
 # not finished after 12 minutes).
 EAGER_BATCHES = {"tensorflow": 2, "jax": 0}
+
+
+def load_network(path, dtype_policy=None):
+    """The network at `path`: an `OnnxNetwork` for a `.onnx` file, else the Keras model `load_pwoc3d` reads.
+
+    `dtype_policy` is `load_pwoc3d`'s; an ONNX file computes in the precision
+    it was exported in, so it takes none but "float32" (or None).
+    """
+    if os.fspath(path).endswith(".onnx"):
+        if dtype_policy not in (None, "float32"):
+            raise PWOC3DError(f"{path} computes in the precision it was exported in; a dtype policy "
+                              f"({dtype_policy!r}) applies to Keras models only")
+        return OnnxNetwork(path)
+    from pwoc3d_keras.models import load_pwoc3d
+
+    return load_pwoc3d(path, dtype_policy=dtype_policy)
 
 
 def size_batches(sizes, batch_size):
@@ -52,7 +73,8 @@ class Predictor:
 
     Args:
         model: a Keras model taking the dict of IMAGE_KEYS images and returning
-            either the output dict of `PWOC3D` or the scene flow tensor alone.
+            either the output dict of `PWOC3D` or the scene flow tensor alone;
+            or an `OnnxNetwork` (an ONNX export, run by onnxruntime).
         batch_size: how many samples of equal size go through the model at once.
         scale: run the network on the images resized by this factor in (0, 1]
             and bring the scene flow back to the input size (bilinear, with u,
@@ -72,9 +94,10 @@ class Predictor:
     left t+1, right t+1 at the network's size (h, w: the size it ran at,
     rounded to multiples of 64).
 
-    The first batches of each run size go through the model eagerly and the
-    later ones through a compiled call (`EAGER_BATCHES`): the same numbers but
-    for rounding, up to twice as fast per frame, after one compilation per size.
+    The first batches of each run size go through a Keras model eagerly and
+    the later ones through a compiled call (`EAGER_BATCHES`): the same numbers
+    but for rounding, up to twice as fast per frame, after one compilation per
+    size. onnxruntime runs its graph as it is.
     """
 
     def __init__(self, model, batch_size=1, scale=1.0, max_pixels=None, check_memory=True):
@@ -94,8 +117,18 @@ class Predictor:
 
     @classmethod
     def from_file(cls, path, batch_size=1, **options):
-        """A predictor for the weights at `path`, in any format `load_pwoc3d` reads; options as the class's."""
-        return cls(load_pwoc3d(path), batch_size, **options)
+        """A predictor for the network at `path` (`load_network`: an ONNX file or any format
+        `load_pwoc3d` reads); options as the class's."""
+        return cls(load_network(path), batch_size, **options)
+
+    @property
+    def output_keys(self):
+        """The keys of each result: PRED_SCENE_FLOW, and PRED_OCCLUSION where the model estimates it."""
+        if isinstance(self.model, OnnxNetwork):
+            keys = self.model.output_keys
+        else:
+            keys = tuple(self.model.output) if isinstance(self.model.output, dict) else (PRED_SCENE_FLOW,)
+        return tuple(key for key in (PRED_SCENE_FLOW, PRED_OCCLUSION) if key in keys)
 
     def network_input_size(self, height, width):
         """The size a `height` x `width` frame is resized to before the network (`scale`, `max_pixels`)."""
@@ -161,11 +194,8 @@ class Predictor:
         outputs = self._call(inputs)
         if not isinstance(outputs, dict):
             outputs = {PRED_SCENE_FLOW: outputs}
-        arrays = {
-            key: np.asarray(keras.ops.convert_to_numpy(outputs[key]), dtype=np.float32)
-            for key in (PRED_SCENE_FLOW, PRED_OCCLUSION)
-            if key in outputs
-        }
+        arrays = {key: np.asarray(_to_numpy(outputs[key]), dtype=np.float32)
+                  for key in (PRED_SCENE_FLOW, PRED_OCCLUSION) if key in outputs}
         results = [{key: array[i] for key, array in arrays.items()} for i in range(len(checked))]
         if run_size != (height, width):
             for result in results:
@@ -174,6 +204,10 @@ class Predictor:
 
     def _call(self, inputs):
         """The model's outputs for `inputs`, eagerly or through the compiled call (`EAGER_BATCHES`)."""
+        if isinstance(self.model, OnnxNetwork):
+            return self.model(inputs)
+        import keras
+
         size = inputs[IMAGE_KEYS[0]].shape
         eager_batches = EAGER_BATCHES.get(keras.backend.backend())
         compiled = eager_batches is not None and self._batches_run[size] >= eager_batches
@@ -196,6 +230,8 @@ def _compiled_call(model):
     so a model trained between calls runs with its new weights, as under
     TensorFlow, whose graph reads the variables themselves.
     """
+    import keras
+
     if keras.backend.backend() == "tensorflow":
         import tensorflow as tf
 
@@ -250,11 +286,21 @@ def _without_gradients():
     turns it off the same way; the other backends record nothing outside a
     gradient computation.
     """
+    import keras
+
     if keras.backend.backend() == "torch":
         import torch
 
         return torch.no_grad()
     return contextlib.nullcontext()
+
+
+def _to_numpy(output):
+    if isinstance(output, np.ndarray):
+        return output
+    import keras
+
+    return keras.ops.convert_to_numpy(output)
 
 
 def _resized(image, size):

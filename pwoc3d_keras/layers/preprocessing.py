@@ -3,7 +3,7 @@
 import keras
 from keras import ops
 
-from pwoc3d_keras.constants import ESTIMATE_SCALE, SIZE_MULTIPLE
+from pwoc3d_keras.constants import ESTIMATE_SCALE, SIZE_MULTIPLE, network_side
 from pwoc3d_keras.contract import IMAGE_KEYS
 
 
@@ -16,7 +16,7 @@ def network_size(height, width):
     def fix(side):
         # Static sizes stay Python ints: JAX needs concrete shapes under jit.
         if isinstance(side, int):
-            return round(side / SIZE_MULTIPLE) * SIZE_MULTIPLE
+            return network_side(side)
         return ops.cast(ops.round(ops.cast(side, "float32") / SIZE_MULTIPLE), "int32") * SIZE_MULTIPLE
 
     return fix(height), fix(width)
