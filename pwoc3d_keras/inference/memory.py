@@ -28,10 +28,11 @@ GIB = 2**30
 # call, which a Predictor makes from the first batch (`predictor.EAGER_BATCHES`): XLA holds more
 # activations at once than the eager operations did (about twice the peak per pixel).
 # Memory of the backend's runtime and the package, before any frame.
-# onnxruntime's (an `OnnxNetwork`): the fits of its float32 and int8 exports' peaks (a 2-core AMD EPYC)
-# had 0.04-0.15 GiB at no pixels and 551 (float32) to 831 (int8) bytes a pixel, the frames included.
+# onnxruntime's (an `OnnxNetwork`, whose file does not say whether it is int8): fits of its float32
+# and int8 exports' peaks (a 2-core AMD EPYC) had 0.04-0.15 GiB at no pixels and 551 (float32) to
+# 831 (int8) bytes a pixel, the frames included; the constants bound the int8 file's, the larger.
 RUNTIME_BYTES = {"tensorflow": int(0.85 * GIB), "jax": int(1.4 * GIB), "torch": int(0.75 * GIB),
-                 "onnxruntime": int(0.3 * GIB)}
+                 "onnxruntime": int(0.2 * GIB)}
 # What a frame costs at its own size, whatever size the network runs at: the four images decoded
 # and as float32 (4 x 3 x (1 + 4) bytes), the scene flow brought back and written (2 x 16), margin.
 INPUT_BYTES_PER_PIXEL = 128
@@ -41,7 +42,7 @@ BYTES_PER_PIXEL = {
     "tensorflow": {"float32": 896, "bfloat16": 640, "float16": 896},
     "jax": {"float32": 1568, "bfloat16": 1568, "float16": 1568},
     "torch": {"float32": 768, "bfloat16": 576, "float16": 768},
-    "onnxruntime": {"float32": 800},
+    "onnxruntime": {"float32": 780},
 }
 
 
