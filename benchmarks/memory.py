@@ -84,6 +84,7 @@ def main():
     print(f"{'backend':<11} {'precision':<9} {'size':>10} {'MP':>5} {'built GiB':>9} {'peak GiB':>8} "
           f"{'estimate GiB':>12} {'estimate/peak':>13}")
     rows = [(backend, precision, args.variant) for backend in args.backends for precision in args.precisions]
+    # An ONNX row's child imports no Keras: KERAS_BACKEND=onnxruntime, which Keras refuses, would show if it did.
     rows += [("onnxruntime", os.path.basename(path)[:-len(".onnx")], os.path.abspath(path)) for path in args.onnx]
     for backend, precision, network in rows:
         for height, width in args.sizes:

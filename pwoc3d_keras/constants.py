@@ -21,6 +21,7 @@ def network_side(side):
     """
     return round(side / SIZE_MULTIPLE) * SIZE_MULTIPLE
 
+
 # Flow larger than this in |u| or |v| marks "unknown" (the .sfl / Middlebury convention).
 UNKNOWN_FLOW_THRESHOLD = 1e9
 

@@ -3,7 +3,6 @@
 import collections
 import contextlib
 import math
-
 import os
 
 import cv2
