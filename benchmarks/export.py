@@ -1,6 +1,7 @@
 """Seconds per 375x1242 frame of PWOC-3D in Keras (each backend), as a SavedModel and in onnxruntime.
 
-Batch 1, float32 (and the int8 ONNX export, `--quantize int8`), median of
+Batch 1, float32 (and the int8 ONNX export, `--quantize int8`; with
+--bfloat16, Keras on TensorFlow under `mixed_bfloat16` too), median of
 --runs frames after one warm-up frame in each of --rounds rounds. Every
 measurement runs in its own process (Keras fixes its backend at import; the
 SavedModel is loaded with TensorFlow alone, the ONNX files with onnxruntime
@@ -16,7 +17,7 @@ that runs their code (--authors-python; `authors_network.py` says how to
 make one).
 
 Usage: python benchmarks/export.py [--runs 5] [--rounds 2] [--weights CHECKPOINT_OR_FILE]
-       [--authors-code CHECKOUT --authors-python PYTHON]
+       [--authors-code CHECKOUT --authors-python PYTHON] [--bfloat16]
 The weights default to a randomly initialised full model; the frame is a
 quadruple rendered by the built-in synthetic scenes. benchmarks/int8_accuracy.py
 gives the int8 export's accuracy.
@@ -45,13 +46,13 @@ def _images():
     return {name: sample[name][None] for name in IMAGE_NAMES}
 
 
-def _keras_forward(weights):
+def _keras_forward(weights, dtype_policy):
     """The backend's compiled forward function of the model, returning NumPy."""
     import keras
 
     from pwoc3d_keras.models import load_pwoc3d
 
-    model = load_pwoc3d(weights)
+    model = load_pwoc3d(weights, dtype_policy=dtype_policy)
     backend = keras.backend.backend()
     if backend == "jax":
         import jax
@@ -91,12 +92,13 @@ def _onnx_forward(path):
     return lambda images: session.run(["scene_flow"], images)[0]
 
 
-def _measure(kind, target, runs):
+def _measure(kind, target, runs, dtype_policy):
     """Runs in the child: one JSON line with the first and the median frame time."""
-    import numpy as np
-
     images = _images()
-    forward = {"keras": _keras_forward, "saved_model": _saved_model_forward, "onnx": _onnx_forward}[kind](target)
+    if kind == "keras":
+        forward = _keras_forward(target, dtype_policy)
+    else:
+        forward = {"saved_model": _saved_model_forward, "onnx": _onnx_forward}[kind](target)
     start = time.perf_counter()
     forward(images)
     first = time.perf_counter() - start
@@ -108,9 +110,10 @@ def _measure(kind, target, runs):
     print(json.dumps({"first_s": first, "times_s": times}))
 
 
-def _child(kind, target, runs, backend="tensorflow"):
+def _child(kind, target, runs, backend="tensorflow", dtype_policy="float32"):
     env = {**os.environ, "KERAS_BACKEND": backend, "TF_CPP_MIN_LOG_LEVEL": "2"}
-    command = [sys.executable, __file__, "--measure", kind, target, "--runs", str(runs)]
+    command = [sys.executable, __file__, "--measure", kind, target, "--runs", str(runs),
+               "--dtype-policy", dtype_policy]
     if kind == "authors":
         # Their network runs in their own environment, on Keras 2.
         checkout, python, images = target
@@ -158,31 +161,40 @@ def main():
                         help="also time the authors' network from this checkout of github.com/dfki-av/pwoc-3d")
     parser.add_argument("--authors-python", default=sys.executable, metavar="PYTHON",
                         help="the Python of an environment that runs their code (default: this one)")
+    parser.add_argument("--bfloat16", action="store_true",
+                        help="also time Keras on TensorFlow under mixed_bfloat16 (pays on CPUs with "
+                             "AVX512_BF16 or AMX; the machine line lists them)")
     parser.add_argument("--measure", nargs=2, metavar=("KIND", "TARGET"), help=argparse.SUPPRESS)
+    parser.add_argument("--dtype-policy", default="float32", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.measure:
-        return _measure(*args.measure, args.runs)
+        return _measure(*args.measure, args.runs, args.dtype_policy)
 
     with tempfile.TemporaryDirectory(prefix="pwoc3d-bench-") as folder:
         weights = args.weights or _default_weights(folder)
         paths, export_s = _export(weights, folder)
-        rows = [(f"keras ({b})", "keras", weights, b, None) for b in ("tensorflow", "jax", "torch")]
+        # (label, kind, target, backend, export seconds, dtype policy)
+        rows = [(f"keras ({b})", "keras", weights, b, None, "float32") for b in ("tensorflow", "jax", "torch")]
+        if args.bfloat16:
+            rows.append(("keras (tensorflow, mixed_bfloat16)", "keras", weights, "tensorflow", None,
+                         "mixed_bfloat16"))
         rows += [("saved_model (tf.saved_model.load)", "saved_model", paths["saved_model"], "tensorflow",
-                  export_s["saved_model"]),
-                 ("onnxruntime (CPU)", "onnx", paths["onnx"], "tensorflow", export_s["onnx"]),
-                 ("onnxruntime int8 (CPU)", "onnx", paths["onnx int8"], "tensorflow", export_s["onnx int8"])]
+                  export_s["saved_model"], "float32"),
+                 ("onnxruntime (CPU)", "onnx", paths["onnx"], "tensorflow", export_s["onnx"], "float32"),
+                 ("onnxruntime int8 (CPU)", "onnx", paths["onnx int8"], "tensorflow", export_s["onnx int8"],
+                  "float32")]
         if args.authors_code:
             import numpy as np
 
             images = os.path.join(folder, "images.npz")
             np.savez(images, **_images())
             rows.insert(0, ("the authors' code (tf_keras)", "authors",
-                            (args.authors_code, args.authors_python, images), "tensorflow", None))
+                            (args.authors_code, args.authors_python, images), "tensorflow", None, "float32"))
         times = {label: [] for label, *_ in rows}
         first, errors = {}, {}
         for _ in range(args.rounds):
-            for label, kind, target, backend, _ in rows:
-                result, error = _child(kind, target, args.runs, backend)
+            for label, kind, target, backend, _, dtype_policy in rows:
+                result, error = _child(kind, target, args.runs, backend, dtype_policy)
                 if error:
                     errors[label] = error
                     continue
@@ -192,7 +204,7 @@ def main():
         print(f"PWOC-3D, {HEIGHT}x{WIDTH} frame, batch 1, median of {args.rounds} x {args.runs} frames; "
               f"weights {weights}")
         print(f"{'runtime':<36}{'median s':>10}{'min s':>8}{'max s':>8}{'first s':>9}{'export s':>10}")
-        for label, _, _, _, exported in rows:
+        for label, _, _, _, exported, _ in rows:
             if label in errors:
                 print(f"{label:<36}failed: {errors[label]}")
                 continue
