@@ -59,7 +59,7 @@ def add_parser(subparsers):
     parser.add_argument("--staged", action=argparse.BooleanOptionalAction, default=None,
                         help="train the full variant without occlusion first, then with it (default: the "
                              "recipe's choice for a run from scratch; synthetic and self-supervised stage, the "
-                             "authors' recipes and runs from --weights do not)")
+                             "authors' recipes, runs from --weights and runs with --occlusion-loss do not)")
     parser.add_argument("--time-budget", type=non_negative, metavar="MINUTES",
                         help="stop after this many minutes (default: the recipe's; 0 for none); the synthetic "
                              "recipe follows the budget unless --epochs is given: its learning rate and "

@@ -286,8 +286,11 @@ def _run_recipe(recipe, overrides, variant, staged, weights, time_budget):
         raise PWOC3DError(f"unknown variant {variant!r}; choose one of {VARIANTS}")
     if staged is None:
         # The staged start is for training from scratch: from weights, its
-        # first stage would drop their occlusion estimators.
-        staged = recipe.staged and variant == "full" and weights is None
+        # first stage would drop their occlusion estimators. A loss on the
+        # true masks needs those estimators from the first step: staged, they
+        # trained for the last quarter only and learned no ranking (AUC
+        # 0.37-0.55 against 0.87-0.93 unstaged, docs/training.md).
+        staged = recipe.staged and variant == "full" and weights is None and not recipe.occlusion_loss_weight
     if recipe.loss == SELF_SUPERVISED_LOSS and weights is not None:
         # The search term is for a start from scratch: a trained model already
         # matches better than the block matcher, and adapting one with the term
@@ -348,7 +351,7 @@ def train(
         staged: train "fpn" for the first half of the epochs (or the recipe's
             `stage_one_epochs`), then "full" (see the module docstring); needs
             `variant="full"`. None: the recipe's `staged` for the "full" variant
-            trained from scratch (without `weights`).
+            trained from scratch (without `weights`) and without an occlusion loss.
         time_budget: seconds of wall-clock time after which training stops at
             the end of a step (the epoch still validates and is backed up), or None.
             A recipe sized to a budget (`time_budget_minutes`) follows it unless

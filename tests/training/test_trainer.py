@@ -293,6 +293,9 @@ def test_the_recipe_decides_staging_and_a_sized_recipe_follows_the_budget_unless
     # From weights the staged start would drop their occlusion estimators: not by default, on request.
     assert _run_recipe("synthetic", {}, "full", None, "w.h5", None)[1] is False
     assert _run_recipe("synthetic", {}, "full", True, "w.h5", None)[1] is True
+    # A loss on the true masks trains the occlusion estimators from the first step: not staged unless asked.
+    assert _run_recipe("synthetic", {"occlusion_loss_weight": 3.0}, "full", None, None, None)[1] is False
+    assert _run_recipe("synthetic", {"occlusion_loss_weight": 3.0}, "full", True, None, None)[1] is True
     assert _run_recipe("synthetic", {}, "full", None, None, 1200.0) == (synthetic, True, True)
     fixed, _, follows = _run_recipe("synthetic", {"epochs": 3}, "full", None, None, 600.0)
     assert fixed == synthetic.with_epochs(3) and (fixed.stage_one_epochs, fixed.boundary_epochs) == (2, (0,))
