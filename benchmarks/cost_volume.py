@@ -58,6 +58,20 @@ def _compiled(volume, backend):
     return forward, gradient
 
 
+def median_ms(run, a, b, runs):
+    """Median milliseconds of `run(a, b)` (outputs fetched to NumPy) over `runs` calls after one warm-up call."""
+    import keras
+    import numpy as np
+
+    keras.tree.map_structure(keras.ops.convert_to_numpy, run(a, b))
+    times = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        keras.tree.map_structure(keras.ops.convert_to_numpy, run(a, b))
+        times.append(time.perf_counter() - start)
+    return 1000 * float(np.median(times))
+
+
 def _measure(runs):
     import keras
     import numpy as np
@@ -76,13 +90,7 @@ def _measure(runs):
             for form in FORMS:
                 for kind, run in zip(("forward", "gradient"),
                                      _compiled(lambda x, y, form=form: correlation(x, y, offsets, form), backend)):
-                    keras.tree.map_structure(keras.ops.convert_to_numpy, run(a, b))
-                    times = []
-                    for _ in range(runs):
-                        start = time.perf_counter()
-                        keras.tree.map_structure(keras.ops.convert_to_numpy, run(a, b))
-                        times.append(time.perf_counter() - start)
-                    row[f"{form} {kind}"] = 1000 * float(np.median(times))
+                    row[f"{form} {kind}"] = median_ms(run, a, b, runs)
             rows.append(row)
     print(json.dumps({"backend": backend, "rows": rows}))
 

@@ -24,19 +24,18 @@ import argparse
 import itertools
 import math
 import sys
-import time
 
 import keras
 import numpy as np
 from keras import ops
 
-from cost_volume import SEARCH_RANGE, SHAPES, _compiled
+from cost_volume import SEARCH_RANGE, SHAPES, _compiled, median_ms
 from machine import describe
 from pwoc3d_keras.layers.cost_volume import _padded, correlation, displacements
 
 
 def _row_shifts(warped, offsets):
-    """(dy, the padded rows of that shift, its column starts in the padded map), per run of one dy."""
+    """(the padded rows of one row shift dy, its column starts in the padded map), per run of one dy."""
     padded, top, left = _padded(warped, offsets)
     height = ops.shape(warped)[1]
     for dy, run in itertools.groupby(offsets, key=lambda offset: offset[0]):
@@ -77,16 +76,6 @@ FORMS = {
 }
 
 
-def _median_ms(run, a, b, runs):
-    keras.tree.map_structure(ops.convert_to_numpy, run(a, b))
-    times = []
-    for _ in range(runs):
-        start = time.perf_counter()
-        keras.tree.map_structure(ops.convert_to_numpy, run(a, b))
-        times.append(time.perf_counter() - start)
-    return 1000 * float(np.median(times))
-
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=int, default=7, help="timed calls per entry (default 7)")
@@ -107,7 +96,7 @@ def main():
                 forward, gradient = _compiled(lambda x, y, form=form: form(x, y, offsets), backend)
                 difference = np.max(np.abs(ops.convert_to_numpy(forward(a, b)) - reference))
                 print(f"{f'{height}x{width}x{channels}':<12}{f'{dimension}D':<8}{name:<24}"
-                      f"{_median_ms(forward, a, b, args.runs):>10.1f}{_median_ms(gradient, a, b, args.runs):>10.1f}"
+                      f"{median_ms(forward, a, b, args.runs):>10.1f}{median_ms(gradient, a, b, args.runs):>10.1f}"
                       f"{difference:>10.1e}", flush=True)
 
 
