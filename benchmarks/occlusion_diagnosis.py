@@ -27,6 +27,7 @@ import numpy as np  # noqa: E402
 import tensorflow as tf  # noqa: E402
 
 from machine import describe  # noqa: E402
+from occlusion_ceiling import block_average  # noqa: E402
 from pwoc3d_keras.constants import PYRAMID_LEVELS  # noqa: E402
 from pwoc3d_keras.contract import GT_OCCLUSION, IMAGE_KEYS, MULTISCALE_KEYS, OCCLUSION_VIEWS  # noqa: E402
 from pwoc3d_keras.evaluation.occlusion import OcclusionEvaluator  # noqa: E402
@@ -80,10 +81,7 @@ def diagnose(model, batches):
             rows[level]["masks"][view].append(np.asarray(mask))
         for level in PYRAMID_LEVELS:
             soft = np.concatenate([rows[level]["masks"][v][-1] for v in OCCLUSION_VIEWS], axis=-1)[0]
-            h, w = soft.shape[:2]
-            factor = occlusion.shape[1] // h
-            true = occlusion[0, : h * factor, : w * factor].reshape(h, factor, w, factor, 3).mean(axis=(1, 3))
-            evaluators[level].update(true, soft)
+            evaluators[level].update(block_average(occlusion[0], occlusion.shape[1] // soft.shape[0]), soft)
     return rows, {level: evaluators[level].results() for level in PYRAMID_LEVELS}
 
 
