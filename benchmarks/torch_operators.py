@@ -3,10 +3,11 @@
 PyTorch runs the network eagerly (`torch.compile` of it had not finished
 after 12 minutes on two cores), so nothing fuses a convolution's bias
 addition and LeakyReLU into it as TensorFlow's graph does (`_FusedConv2D`).
-This prints the operators' own CPU time per frame, summed over the frames
+This prints the operators' own CPU time per frame, averaged over the frames
 profiled after one warm-up frame (random weights; the cost does not depend on
 their values), grouped into the rows below, then the operators that took the
-most. `inference_mode`, as `Predictor` and `benchmarks/export.py` run it.
+most. "bias and activation" counts every addition, so it bounds the bias
+additions from above. `inference_mode`, as `Predictor` and `benchmarks/export.py` run it.
 
     python benchmarks/torch_operators.py [--frames 3] [--top 15]
 """
