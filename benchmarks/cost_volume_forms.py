@@ -1,10 +1,13 @@
-"""Milliseconds of one cost volume written five ways, on one backend: is there a faster form for it?
+"""Milliseconds of one cost volume written six ways, on one backend: is there a faster form for it?
 
 `correlation` ships two forms ("stacked" and "sliced", benchmarks/cost_volume.py
 times both on every backend). Under `jax.jit` the stacked one is used and
 still runs several times slower than TensorFlow's sliced one; this script
-times three more ways of writing the same sums in `keras.ops` beside the two:
+times four more ways of writing the same sums in `keras.ops` beside the two:
 
+- "stacked, autodiff": the stacked form without its written-out gradient
+  (`written_out_gradient`), the backend differentiating its gather and
+  einsum;
 - "slices + einsum": per row shift, the column shifts stacked from slices
   (no gather), then the stacked form's einsum;
 - "take + product and sum": the stacked form's gather, then a broadcast
@@ -12,12 +15,14 @@ times three more ways of writing the same sums in `keras.ops` beside the two:
 - "one stack + einsum": all shifts stacked from slices into one
   (batch, height, width, K, channels) tensor and one einsum.
 
-Same shapes, compilation and timing as benchmarks/cost_volume.py (level-2 and
-level-3 shapes of a 375x1242 frame, batch 1, r = 4, median of --runs calls
-after a warm-up call, forward and forward plus gradient), and each form's
-largest difference from the stacked one. The first line names the machine.
+Same compilation and timing as benchmarks/cost_volume.py (batch 1, r = 4,
+median of --runs calls after a warm-up call, forward and forward plus
+gradient), and each form's largest difference from the stacked one. The
+shapes are level 2 and level 3 of a 375x1242 frame, or with `--sizes
+training` of the synthetic recipe's 128x256 scenes (32x64x32 and 16x32x64).
+The first line names the machine.
 
-    KERAS_BACKEND=jax python benchmarks/cost_volume_forms.py [--runs 7]
+    KERAS_BACKEND=jax python benchmarks/cost_volume_forms.py [--runs 7] [--sizes frame|training]
 """
 
 import argparse
@@ -31,7 +36,9 @@ from keras import ops
 
 from cost_volume import SEARCH_RANGE, SHAPES, _compiled, median_ms
 from machine import describe
-from pwoc3d_keras.layers.cost_volume import _padded, correlation, displacements
+from pwoc3d_keras.layers.cost_volume import _padded, _stacked, correlation, displacements
+
+TRAINING_SHAPES = ((32, 64, 32), (16, 32, 64))
 
 
 def _row_shifts(warped, offsets):
@@ -40,6 +47,10 @@ def _row_shifts(warped, offsets):
     height = ops.shape(warped)[1]
     for dy, run in itertools.groupby(offsets, key=lambda offset: offset[0]):
         yield padded[:, top + dy : top + dy + height], [left + dx for _, dx in run]
+
+
+def stacked_autodiff(features, warped, offsets):
+    return _stacked(features, warped, offsets) / math.sqrt(features.shape[-1])
 
 
 def slices_einsum(features, warped, offsets):
@@ -69,6 +80,7 @@ def one_stack_einsum(features, warped, offsets):
 
 FORMS = {
     "stacked": lambda f, w, offsets: correlation(f, w, offsets, form="stacked"),
+    "stacked, autodiff": stacked_autodiff,
     "sliced": lambda f, w, offsets: correlation(f, w, offsets, form="sliced"),
     "slices + einsum": slices_einsum,
     "take + product and sum": take_product_sum,
@@ -79,6 +91,8 @@ FORMS = {
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=int, default=7, help="timed calls per entry (default 7)")
+    parser.add_argument("--sizes", choices=("frame", "training"), default="frame",
+                        help="level 2 and 3 of a 375x1242 frame (default) or of a 128x256 training scene")
     args = parser.parse_args()
 
     backend = keras.backend.backend()
@@ -86,7 +100,7 @@ def main():
     print(f"backend {backend}, median ms of {args.runs} calls, batch 1, r = {SEARCH_RANGE}")
     print(f"{'shape':<12}{'volume':<8}{'form':<24}{'forward':>10}{'gradient':>10}{'max diff':>10}")
     rng = np.random.default_rng(0)
-    for height, width, channels in SHAPES:
+    for height, width, channels in SHAPES if args.sizes == "frame" else TRAINING_SHAPES:
         a, b = (ops.convert_to_tensor(rng.standard_normal((1, height, width, channels), dtype=np.float32))
                 for _ in range(2))
         for dimension in (2, 1):

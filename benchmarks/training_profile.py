@@ -17,7 +17,8 @@ the wall time) into rows:
 
 An operation belongs to the layer named in its scope
 ("pwoc3d_full/cost_volume_left_t1/..."; its gradient under
-"gradient_tape/..."), and its kind to its type (a convolution is any
+"gradient_tape/..."; the cost volume's written-out gradient under
+"cost_volume_gradient/..."), and its kind to its type (a convolution is any
 Conv2D / Conv2DBackprop* kernel with its fused bias and activation).
 The first line names the machine (CPU model, cores, bfloat16 units).
 
@@ -53,7 +54,9 @@ def row_of(operation, kind):
     parts = operation.split("/")
     if parts[0] == "gradient_tape":
         parts = parts[1:]
-    layer = parts[1] if len(parts) > 1 and parts[0].startswith("pwoc3d") else ""
+    # A layer's operations are scoped "pwoc3d_*/<layer>/..."; a written-out gradient's by its own
+    # top-level scope ("cost_volume_gradient/...").
+    layer = parts[1] if len(parts) > 1 and parts[0].startswith("pwoc3d") else parts[0]
     if CONVOLUTION.search(kind):
         return next((row for prefix, row in BLOCKS if layer.startswith(prefix)), "conv: other")
     if parts[0].startswith(("adam", "sgd")):

@@ -55,7 +55,8 @@ def correlation(features, warped, offsets, form="stacked"):
       column shifts) and the channel sum is an `einsum`, a batched matrix
       product. A 2D volume is 9 such steps, a small graph; TensorFlow
       trains it faster than the sliced form, and XLA runs its forward pass
-      faster.
+      faster. On TensorFlow and JAX its gradient is written out
+      (`written_out_gradient`).
     - "sliced": one slice of the padded map per offset (`shifted_copies`),
       multiplied with `features` and summed over the channels, as the
       authors' code does. At the level-2 size its forward pass is 3 to 5
@@ -71,13 +72,79 @@ def correlation(features, warped, offsets, form="stacked"):
     Returns:
         (batch, height, width, K).
     """
+    features, warped = ops.convert_to_tensor(features), ops.convert_to_tensor(warped)
     if form == "stacked":
-        costs = [ops.einsum("bhwc,bhwkc->bhwk", features, shifted) for shifted in shifted_groups(warped, offsets)]
+        costs = (_stacked_with_gradient if written_out_gradient() else _stacked)(features, warped, offsets)
     elif form == "sliced":
         costs = [ops.sum(features * shifted, axis=-1, keepdims=True) for shifted in shifted_copies(warped, offsets)]
+        costs = ops.concatenate(costs, axis=-1)
     else:
         raise ValueError(f"form must be one of {FORMS}, got {form!r}")
-    return ops.concatenate(costs, axis=-1) / math.sqrt(features.shape[-1])
+    return costs / math.sqrt(features.shape[-1])
+
+
+def _stacked(features, warped, offsets, shifted=None):
+    """The stacked form's channel sums (unscaled), from `shifted_groups(warped, offsets)` unless given."""
+    if shifted is None:
+        shifted = shifted_groups(warped, offsets)
+    return ops.concatenate([ops.einsum("bhwc,bhwkc->bhwk", features, copies) for copies in shifted], axis=-1)
+
+
+def _stacked_with_gradient(features, warped, offsets):
+    """`_stacked`, with its gradient written out.
+
+    With `g` the gradient of the (batch, height, width, K) sums and
+    `(dy_k, dx_k)` the offsets,
+
+        d features[b, y, x, c] = sum_k g[b, y, x, k] * warped[b, y + dy_k, x + dx_k, c]
+        d warped[b, y, x, c]   = sum_k g[b, y - dy_k, x - dx_k, k] * features[b, y - dy_k, x - dx_k, c]
+
+    (zero outside the map): two more stacked correlations, one with the
+    forward pass's shifted copies, one with the features and `g` shifted
+    by the negated offsets (`shifted_groups`, `shifted_costs`), so the
+    gradient is gathers and batched matrix products like the forward pass.
+    Left to automatic differentiation, the gradient of the forward pass's
+    `take` is a scatter-add of every copy back into the padded map.
+    """
+    negated = [(-dy, -dx) for dy, dx in offsets]
+
+    @ops.custom_gradient
+    def channel_sums(features, warped):
+        shifted = list(shifted_groups(warped, offsets))
+
+        def gradient(*args, upstream=None):
+            # TensorFlow and JAX pass the upstream gradient alone, PyTorch the inputs and `upstream=`.
+            if upstream is None:
+                (upstream,) = args
+            # TensorFlow builds the gradient outside the layer's scope; this names its operations.
+            with keras.name_scope("cost_volume_gradient"):
+                upstream_back = shifted_costs(upstream, offsets)
+                d_features = 0.0
+                d_warped = 0.0
+                first = 0
+                for copies, features_back in zip(shifted, shifted_groups(features, negated)):
+                    group = slice(first, first + ops.shape(copies)[3])
+                    d_features = d_features + ops.einsum("bhwk,bhwkc->bhwc", upstream[..., group], copies)
+                    d_warped = d_warped + ops.einsum("bhwk,bhwkc->bhwc", upstream_back[..., group], features_back)
+                    first = group.stop
+                return d_features, d_warped
+
+        return _stacked(features, warped, offsets, shifted), gradient
+
+    return channel_sums(features, warped)
+
+
+def written_out_gradient():
+    """Whether the stacked form differentiates through `_stacked_with_gradient`: on TensorFlow and JAX.
+
+    The synthetic recipe's training step (128x256, batch 1), interleaved
+    against the backend's own differentiation of the same forward pass
+    (`benchmarks/cost_volume_gradient.py`, a 2-core AMD EPYC): TensorFlow
+    1.08-1.16 times as many steps a minute, JAX 1.06 times; PyTorch 0.92-0.98
+    times, its eager dispatch paying for the gradient's extra gathers, so
+    PyTorch differentiates `_stacked` itself.
+    """
+    return keras.backend.backend() != "torch"
 
 
 _FORM = contextvars.ContextVar("cost_volume_form", default=None)
@@ -143,6 +210,24 @@ def shifted_groups(warped, offsets):
         rows = padded[:, top + dy : top + dy + height]
         shifts = ops.convert_to_tensor([left + dx for _, dx in run])
         yield ops.take(rows, columns + shifts[None, :], axis=2)
+
+
+def shifted_costs(costs, offsets):
+    """Each cost moved to the pixel of `warped` it compared with.
+
+    `costs` is (batch, height, width, K), its channels following `offsets`;
+    the result, of the same shape, holds `costs[b, y - dy_k, x - dx_k, k]`,
+    zero outside the map: one `take` from the zero-padded costs flattened
+    per image.
+    """
+    padded, top, left = _padded(costs, [(-dy, -dx) for dy, dx in offsets])
+    shape = ops.shape(costs)
+    count = len(offsets)
+    rows = ops.arange(shape[1])[:, None, None] + ops.convert_to_tensor([top - dy for dy, _ in offsets])
+    columns = ops.arange(shape[2])[None, :, None] + ops.convert_to_tensor([left - dx for _, dx in offsets])
+    # The flat index of (row y - dy_k, column x - dx_k, channel k) in one padded image.
+    index = (rows * ops.shape(padded)[2] + columns) * count + ops.arange(count)
+    return ops.take(ops.reshape(padded, (shape[0], -1)), index, axis=1)
 
 
 def shifted_copies(warped, offsets):

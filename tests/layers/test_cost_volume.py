@@ -13,6 +13,7 @@ import pytest
 from keras import ops
 
 from backend_gradients import central_differences, gradient
+from pwoc3d_keras.layers import cost_volume
 from pwoc3d_keras.layers.cost_volume import (
     FORMS,
     CostVolume,
@@ -183,6 +184,31 @@ def test_gradient_matches_finite_differences(dimension, argument, form):
             return ops.sum(correlation(other, tensor, offsets, form=form) * weights)
 
     np.testing.assert_allclose(gradient(fn, point), central_differences(fn, point, 1e-2), atol=1e-4)
+
+
+@pytest.mark.parametrize("written_out", [True, False])
+@pytest.mark.parametrize("argument", ["features", "warped"])
+@pytest.mark.parametrize("dimension", [1, 2])
+def test_stacked_gradient_equals_the_sliced_forms_automatic_one(dimension, argument, written_out, monkeypatch):
+    # The stacked form's gradient, written out or the backend's (whichever
+    # this backend uses, and the other), against the backend's autodiff of the
+    # sliced form. Two images, 3 rows (fewer than the 2D search reaches) and 7
+    # columns, so offsets that leave the map on every side count.
+    monkeypatch.setattr(cost_volume, "written_out_gradient", lambda: written_out)
+    rng = np.random.default_rng(11)
+    features, warped = rng.normal(size=(2, 2, 3, 7, 5)).astype(np.float32)
+    offsets = displacements(4, dimension)
+    weights = ops.convert_to_tensor(rng.normal(size=(2, 3, 7, len(offsets))).astype(np.float32))
+    point = {"features": features, "warped": warped}[argument]
+
+    def fn(form):
+        def loss(tensor):
+            inputs = {"features": features, "warped": warped, argument: tensor}
+            return ops.sum(correlation(inputs["features"], inputs["warped"], offsets, form=form) * weights)
+
+        return loss
+
+    np.testing.assert_allclose(gradient(fn("stacked"), point), gradient(fn("sliced"), point), rtol=1e-5, atol=1e-5)
 
 
 def test_config_round_trip_and_keras_file(tmp_path):
