@@ -140,9 +140,9 @@ def written_out_gradient():
     The synthetic recipe's training step (128x256, batch 1), interleaved
     against the backend's own differentiation of the same forward pass
     (`benchmarks/cost_volume_gradient.py`, a 2-core AMD EPYC): TensorFlow
-    1.08-1.16 times as many steps a minute, JAX 1.06 times; PyTorch 0.92-0.98
-    times, its eager dispatch paying for the gradient's extra gathers, so
-    PyTorch differentiates `_stacked` itself.
+    1.12-1.16 times as many steps a minute, JAX 1.02-1.04 times; PyTorch
+    0.90-0.98 times, its eager dispatch paying for the gradient's extra
+    gathers, so PyTorch differentiates `_stacked` itself.
     """
     return keras.backend.backend() != "torch"
 
