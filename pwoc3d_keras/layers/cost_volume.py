@@ -55,7 +55,7 @@ def correlation(features, warped, offsets, form="stacked"):
       column shifts) and the channel sum is an `einsum`, a batched matrix
       product. A 2D volume is 9 such steps, a small graph; TensorFlow
       trains it faster than the sliced form, and XLA runs its forward pass
-      faster. On TensorFlow and JAX its gradient is written out
+      faster. On TensorFlow its gradient is written out
       (`written_out_gradient`).
     - "sliced": one slice of the padded map per offset (`shifted_copies`),
       multiplied with `features` and summed over the channels, as the
@@ -135,16 +135,20 @@ def _stacked_with_gradient(features, warped, offsets):
 
 
 def written_out_gradient():
-    """Whether the stacked form differentiates through `_stacked_with_gradient`: on TensorFlow and JAX.
+    """Whether the stacked form differentiates through `_stacked_with_gradient`: on TensorFlow only.
 
     The synthetic recipe's training step (128x256, batch 1), interleaved
     against the backend's own differentiation of the same forward pass
     (`benchmarks/cost_volume_gradient.py`, a 2-core AMD EPYC): TensorFlow
-    1.12-1.16 times as many steps a minute, JAX 1.02-1.04 times; PyTorch
-    0.90-0.98 times, its eager dispatch paying for the gradient's extra
-    gathers, so PyTorch differentiates `_stacked` itself.
+    1.12-1.16 times as many steps a minute. PyTorch 0.90-0.98 times, its
+    eager dispatch paying for the gradient's extra gathers. JAX 1.02-1.04
+    times, but under Keras' JAX data parallelism (two host devices) three
+    SGD steps parted from one device's by 3.4e-3 of a weight, against
+    7.6e-7 with JAX's own gradient, although the volume alone gives one
+    device's gradient under the same sharding; so JAX and PyTorch
+    differentiate `_stacked` themselves.
     """
-    return keras.backend.backend() != "torch"
+    return keras.backend.backend() == "tensorflow"
 
 
 _FORM = contextvars.ContextVar("cost_volume_form", default=None)
