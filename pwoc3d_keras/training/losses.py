@@ -25,6 +25,10 @@ MULTISCALE_VARIANTS = {
 
 # The input pixels per level-2 pixel, along each axis: what `OcclusionLoss` pools the true masks by.
 OCCLUSION_LEVEL_FACTOR = 4
+# `OcclusionLoss`'s bounds: a view all visible (or all occluded) would give its other class an
+# infinite weight; a mask of exactly 0 or 1 an infinite log.
+SHARE_BOUND = 1e-3
+MASK_BOUND = 1e-7
 
 # Exponent and offset of the authors' robust fine-tuning loss.
 ROBUST_EXPONENT = 0.4
@@ -174,16 +178,23 @@ class FineTuningLoss(keras.losses.Loss):
 
 @keras.saving.register_keras_serializable(package="pwoc3d")
 class OcclusionLoss(keras.losses.Loss):
-    """Binary cross-entropy of the level-2 occlusion masks against the true visibility, on `PRED_OCCLUSION`.
+    """Class-balanced binary cross-entropy of the level-2 occlusion masks against the true visibility.
 
-    A documented departure from the paper, whose masks learn without
-    occlusion labels; for datasets that have them (the synthetic scenes).
-    With M (batch, h, w, 3) the network's soft visibility of right t, left
-    t+1 and right t+1 (1 = visible) and O (batch, H, W, 3) the true one at
-    the input size, V = average_pool(O) over (H / h) x (W / w) blocks (the
-    visible share of each level-2 pixel):
+    On `PRED_OCCLUSION`. A documented departure from the paper, whose masks
+    learn without occlusion labels; for datasets that have them (the
+    synthetic scenes). With M (batch, h, w, 3) the network's soft visibility
+    of right t, left t+1 and right t+1 (1 = visible) and O (batch, H, W, 3)
+    the true one at the input size, V = average_pool(O) over (H / h) x (W / w)
+    blocks (the visible share of each level-2 pixel), and per sample and
+    view the visible share s = (mean V + mean M) / 2 over (h, w):
 
-        loss_b = mean over (h, w, 3) of -(V log M + (1 - V) log(1 - M))
+        loss_b = mean over (h, w, 3) of -(V log M / (2 s) + (1 - V) log(1 - M) / (2 (1 - s)))
+
+    so that the occluded pixels, 7-12 % of a view, carry half of its loss
+    (IRR-PWC's balance, Hur and Roth, CVPR 2019). s is held constant in the
+    gradient and kept within [0.001, 0.999]; M within [1e-7, 1 - 1e-7].
+    Against the plain cross-entropy it raised the AUC of left t+1's mask,
+    whose occlusions are the rarest (docs/training.md, "The occlusion masks").
 
     Args:
         name, reduction, dtype: as `keras.losses.Loss`.
@@ -203,4 +214,9 @@ class OcclusionLoss(keras.losses.Loss):
         # Level 2 is a quarter of the input size (which is dynamic in a pipeline's graph).
         visible = ops.average_pool(y_true, OCCLUSION_LEVEL_FACTOR, strides=OCCLUSION_LEVEL_FACTOR, padding="valid")
         y_pred = ops.cast(y_pred, visible.dtype)
-        return ops.mean(ops.binary_crossentropy(visible, y_pred), axis=(1, 2, 3))
+        share = 0.5 * (ops.mean(visible, axis=(1, 2), keepdims=True) + ops.mean(y_pred, axis=(1, 2), keepdims=True))
+        share = ops.clip(ops.stop_gradient(share), SHARE_BOUND, 1.0 - SHARE_BOUND)
+        masks = ops.clip(y_pred, MASK_BOUND, 1.0 - MASK_BOUND)
+        visible_term = visible * ops.log(masks) / (2.0 * share)
+        occluded_term = (1.0 - visible) * ops.log(1.0 - masks) / (2.0 * (1.0 - share))
+        return -ops.mean(visible_term + occluded_term, axis=(1, 2, 3))

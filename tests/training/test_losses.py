@@ -241,26 +241,52 @@ def test_multiscale_loss_weights_can_be_replaced():
 
 
 def _numpy_occlusion_loss(true, masks):
-    """Block means of the true visibility at the masks' size, then the mean binary cross-entropy, per sample."""
-    batch, height, width, _ = masks.shape
+    """Per sample: block means of the true visibility at the masks' size, then each view's
+    cross-entropy with its visible and occluded pixels weighted by 1 / (2 s) and 1 / (2 (1 - s))."""
+    batch, height, width, views = masks.shape
     factor = true.shape[1] // height
-    visible = true.reshape(batch, height, factor, width, factor, 3).mean(axis=(2, 4))
-    masks = np.clip(masks, 1e-7, 1 - 1e-7)
-    return -(visible * np.log(masks) + (1 - visible) * np.log(1 - masks)).mean(axis=(1, 2, 3))
+    losses = np.zeros(batch)
+    for b in range(batch):
+        for view in range(views):
+            visible = np.zeros((height, width))
+            for y in range(height):
+                for x in range(width):
+                    visible[y, x] = true[b, y * factor:(y + 1) * factor, x * factor:(x + 1) * factor, view].mean()
+            mask = np.clip(masks[b, :, :, view].astype(np.float64), 1e-7, 1 - 1e-7)
+            share = np.clip((visible.mean() + masks[b, :, :, view].mean()) / 2, 1e-3, 1 - 1e-3)
+            cross_entropy = -(visible * np.log(mask) / (2 * share) + (1 - visible) * np.log(1 - mask) / (2 * (1 - share)))
+            losses[b] += cross_entropy.mean() / views
+    return losses
 
 
-@pytest.mark.multibackend
-def test_occlusion_loss_is_the_cross_entropy_against_the_visible_share_of_each_level_2_pixel():
-    rng = np.random.default_rng(0)
-    true = (rng.random((2, 16, 24, 3)) > 0.3).astype(np.float32)
+def _occlusion_inputs(rng):
+    """Two samples of true masks (16 x 24, 10 % occluded) and level-2 masks (4 x 6); sample 1's right t all visible."""
+    true = (rng.random((2, 16, 24, 3)) > 0.1).astype(np.float32)
+    true[1, ..., 0] = 1.0
     masks = rng.uniform(0.05, 0.95, (2, 4, 6, 3)).astype(np.float32)
+    return true, masks
+
+
+def test_occlusion_loss_is_the_class_balanced_cross_entropy_against_the_visible_share_of_each_level_2_pixel():
+    true, masks = _occlusion_inputs(np.random.default_rng(0))
     loss = OcclusionLoss(reduction=None)
     per_sample = ops.convert_to_numpy(loss(ops.convert_to_tensor(true), ops.convert_to_tensor(masks)))
     np.testing.assert_allclose(per_sample, _numpy_occlusion_loss(true, masks), rtol=1e-5)
-    # Masks equal to the visible share are the minimum: the gradient there is zero.
-    visible = true.reshape(2, 4, 4, 6, 4, 3).mean(axis=(2, 4))
-    perfect = ops.convert_to_numpy(loss(ops.convert_to_tensor(true), ops.convert_to_tensor(np.clip(visible, 0.01, 0.99))))
-    assert (perfect <= per_sample).all()
+
+
+def test_occlusion_loss_holds_the_class_weights_constant_in_the_gradient():
+    rng = np.random.default_rng(1)
+    # Whole level-2 pixels visible or occluded (10 %), so that both classes are present as such.
+    visible = (rng.random((2, 4, 6, 3)) > 0.1).astype(np.float32)
+    true = np.repeat(np.repeat(visible, 4, axis=1), 4, axis=2)
+    masks = rng.uniform(0.05, 0.95, visible.shape).astype(np.float32)
+    # The mean over the batch of 2 (the default reduction) of d loss_b / d M with s fixed:
+    # -(V / M / (2 s) - (1 - V) / (1 - M) / (2 (1 - s))) / (h w 3).
+    gradient = _gradient(OcclusionLoss(), true, masks)
+    share = np.clip((visible.mean(axis=(1, 2), keepdims=True) + masks.mean(axis=(1, 2), keepdims=True)) / 2,
+                    1e-3, 1 - 1e-3)
+    expected = -(visible / masks / (2 * share) - (1 - visible) / (1 - masks) / (2 * (1 - share))) / masks[0].size / 2
+    np.testing.assert_allclose(gradient, expected, rtol=1e-4, atol=1e-7)
 
 
 def test_occlusion_loss_names_inputs_that_are_not_three_masks():
