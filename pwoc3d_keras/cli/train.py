@@ -54,7 +54,8 @@ def add_parser(subparsers):
                              "geometric)")
     parser.add_argument("--occlusion-loss", type=non_negative, metavar="WEIGHT",
                         help="also train the occlusion masks on the true ones with this weight (binary "
-                             "cross-entropy at level 2; synthetic scenes only). A departure from the paper, "
+                             "cross-entropy at level 2, the occluded and the visible pixels weighted to half "
+                             "each; synthetic scenes only; the measured weight is 3). A departure from the paper, "
                              "whose masks learn without occlusion labels (default: 0, none)")
     parser.add_argument("--staged", action=argparse.BooleanOptionalAction, default=None,
                         help="train the full variant without occlusion first, then with it (default: the "

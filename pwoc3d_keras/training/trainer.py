@@ -289,7 +289,7 @@ def _run_recipe(recipe, overrides, variant, staged, weights, time_budget):
         # first stage would drop their occlusion estimators. A loss on the
         # true masks needs those estimators from the first step: staged, they
         # trained for the last quarter only and learned no ranking (AUC
-        # 0.37-0.65 against 0.87-0.96 unstaged, docs/training.md).
+        # 0.37-0.75 against 0.87-0.97 unstaged, docs/training.md).
         staged = recipe.staged and variant == "full" and weights is None and not recipe.occlusion_loss_weight
     if recipe.loss == SELF_SUPERVISED_LOSS and weights is not None:
         # The search term is for a start from scratch: a trained model already

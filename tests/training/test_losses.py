@@ -254,7 +254,9 @@ def _numpy_occlusion_loss(true, masks):
                     visible[y, x] = true[b, y * factor:(y + 1) * factor, x * factor:(x + 1) * factor, view].mean()
             mask = np.clip(masks[b, :, :, view].astype(np.float64), 1e-7, 1 - 1e-7)
             share = np.clip((visible.mean() + masks[b, :, :, view].mean()) / 2, 1e-3, 1 - 1e-3)
-            cross_entropy = -(visible * np.log(mask) / (2 * share) + (1 - visible) * np.log(1 - mask) / (2 * (1 - share)))
+            visible_term = visible * np.log(mask) / (2 * share)
+            occluded_term = (1 - visible) * np.log(1 - mask) / (2 * (1 - share))
+            cross_entropy = -(visible_term + occluded_term)
             losses[b] += cross_entropy.mean() / views
     return losses
 
