@@ -1,0 +1,132 @@
+"""The lowest SF outlier rate a level-2 estimate can score, and where a model's outliers lie.
+
+The network estimates the scene flow at level 2 (a quarter of the input size
+per axis) and resizes it bilinearly to the input (`inference.predictor`), so an
+object's edge is spread over about the four input pixels between two estimate
+pixels. For each factor f (4 for level 2) this scores
+
+    floor = bilinear_up(bilinear_down(ground truth, 1 / f))
+
+the loss's target at that level (`losses._resize_to`: half-pixel centres, values
+unchanged), brought back as the network's output is: what an estimate that
+learnt the loss perfectly would score on the held-out scenes. With `--weights`
+it also scores each model and splits its SF outliers by their distance to the
+nearest discontinuity of the ground truth (two neighbours whose u, v, d0 or d1
+differ by more than `JUMP_PIXELS`): within 1 px, within 2 px, farther.
+
+    python benchmarks/scene_flow_floor.py [--factors 4 2] [--weights runs/synthetic/best.weights.h5 ...]
+"""
+
+import argparse
+
+import cv2
+import numpy as np
+
+from machine import describe
+from pwoc3d_keras.contract import GT_SCENE_FLOW, GT_VALID, PRED_SCENE_FLOW
+from pwoc3d_keras.evaluation.kitti import component_errors, outliers
+from pwoc3d_keras.training.recipes import get_recipe
+from pwoc3d_keras.training.sources import recipe_sources
+
+JUMP_PIXELS = 1.0
+# Chebyshev distances (px) of the bands around the discontinuities.
+BANDS = (1, 2)
+COMPONENTS = ("D1", "D2", "Fl", "SF")
+
+
+def discontinuities(scene_flow):
+    """(H, W) bool: pixels with a 4-neighbour whose u, v, d0 or d1 differs by more than JUMP_PIXELS."""
+    jump = np.zeros(scene_flow.shape[:2], bool)
+    rows = np.abs(np.diff(scene_flow, axis=0)).max(axis=-1) > JUMP_PIXELS
+    columns = np.abs(np.diff(scene_flow, axis=1)).max(axis=-1) > JUMP_PIXELS
+    jump[1:] |= rows
+    jump[:-1] |= rows
+    jump[:, 1:] |= columns
+    jump[:, :-1] |= columns
+    return jump
+
+
+def band(jump, distance):
+    """(H, W) bool: pixels within `distance` px (Chebyshev) of a discontinuity."""
+    size = 2 * distance + 1
+    return cv2.dilate(jump.astype(np.uint8), np.ones((size, size), np.uint8)) > 0
+
+
+def floor_estimate(scene_flow, factor):
+    """The ground truth resized to 1 / factor as the loss resizes it, and back as the network's output is."""
+    height, width = scene_flow.shape[:2]
+    low = cv2.resize(scene_flow, (width // factor, height // factor), interpolation=cv2.INTER_LINEAR)
+    return cv2.resize(low, (width, height), interpolation=cv2.INTER_LINEAR)
+
+
+class Tally:
+    """Outlier counts of one estimate over the scenes, overall and per band."""
+
+    def __init__(self):
+        self.counts = {}
+
+    def add(self, key, value):
+        self.counts[key] = self.counts.get(key, 0) + int(value)
+
+    def update(self, sample, estimate, bands):
+        errors = component_errors(sample[GT_SCENE_FLOW], sample[GT_VALID], estimate)
+        valid = errors["SF"][2]
+        self.add("valid", valid.sum())
+        for component in COMPONENTS:
+            self.add(component, (outliers(errors, component) & valid).sum())
+        sf = outliers(errors, "SF") & valid
+        for distance, near in bands.items():
+            self.add(f"valid_{distance}", (valid & near).sum())
+            self.add(f"SF_{distance}", (sf & near).sum())
+
+    def row(self):
+        c, far = self.counts, max(BANDS)
+        cells = [100 * c[component] / c["valid"] for component in COMPONENTS]
+        cells += [100 * c[f"SF_{d}"] / max(c[f"valid_{d}"], 1) for d in BANDS]
+        cells.append(100 * (c["SF"] - c[f"SF_{far}"]) / max(c["valid"] - c[f"valid_{far}"], 1))
+        cells.append(100 * c[f"SF_{far}"] / max(c["SF"], 1))
+        return cells
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--factors", type=int, nargs="+", default=[4, 2],
+                        help="resize factors: 4 is level 2, where the network estimates (default: 4 2)")
+    parser.add_argument("--weights", nargs="*", default=[], help="models to score beside the floors")
+    parser.add_argument("--scenes", type=int, default=16, help="held-out scenes to score (default: 16, all)")
+    args = parser.parse_args()
+    _, held_out = recipe_sources(get_recipe("synthetic"))
+    samples = [held_out[index] for index in range(min(args.scenes, len(held_out)))]
+    bands = [{d: band(discontinuities(s[GT_SCENE_FLOW]), d) for d in BANDS} for s in samples]
+    pixels = sum(s[GT_SCENE_FLOW].shape[0] * s[GT_SCENE_FLOW].shape[1] for s in samples)
+    shares = ", ".join(f"{100 * sum(b[d].sum() for b in bands) / pixels:.2f} % within {d} px" for d in BANDS)
+    print(describe())
+    print(f"{len(samples)} held-out scenes of {samples[0][GT_SCENE_FLOW].shape[0]}x"
+          f"{samples[0][GT_SCENE_FLOW].shape[1]}; discontinuities: neighbours whose u, v, d0 or d1 differ by "
+          f"> {JUMP_PIXELS:g} px ({shares} of one)")
+    rows = {}
+    for factor in args.factors:
+        tally = Tally()
+        for sample, near in zip(samples, bands):
+            tally.update(sample, floor_estimate(sample[GT_SCENE_FLOW], factor), near)
+        rows[f"floor at 1/{factor}"] = tally.row()
+    if args.weights:
+        from pwoc3d_keras.inference.predictor import Predictor
+        from pwoc3d_keras.models import load_pwoc3d
+
+        for path in args.weights:
+            predictor, tally = Predictor(load_pwoc3d(path)), Tally()
+            for sample, near in zip(samples, bands):
+                tally.update(sample, predictor.predict_batch([sample])[0][PRED_SCENE_FLOW], near)
+            rows[path] = tally.row()
+    far = max(BANDS)
+    headers = [f"{component} %" for component in COMPONENTS]
+    headers += [f"SF % <= {d} px" for d in BANDS] + [f"SF % > {far} px", f"outliers <= {far} px %"]
+    width = max(len(name) for name in rows)
+    print(f"{'estimate':<{width}}  " + "  ".join(f"{h:>15}" for h in headers))
+    for name, cells in rows.items():
+        print(f"{name:<{width}}  " + "  ".join(f"{cell:>15.2f}" for cell in cells))
+
+
+if __name__ == "__main__":
+    main()
