@@ -9,7 +9,10 @@ pixels. For each factor f (4 for level 2) this scores
 
 the loss's target at that level (`losses._resize_to`: half-pixel centres, values
 unchanged), brought back as the network's output is: what an estimate that
-learnt the loss perfectly would score on the held-out scenes. With `--weights`
+learnt the loss perfectly would score on the held-out scenes. It is not a
+bound: the row "sampled" takes each estimate pixel's value from one input
+pixel at its centre instead (no edge is blended), which the loss does not ask
+for. With `--weights`
 it also scores each model and splits its SF outliers by their distance to the
 nearest discontinuity of the ground truth (two neighbours whose u, v, d0 or d1
 differ by more than `JUMP_PIXELS`): within 1 px, within 2 px, farther.
@@ -52,10 +55,13 @@ def band(jump, distance):
     return cv2.dilate(jump.astype(np.uint8), np.ones((size, size), np.uint8)) > 0
 
 
-def floor_estimate(scene_flow, factor):
-    """The ground truth resized to 1 / factor as the loss resizes it, and back as the network's output is."""
+def floor_estimate(scene_flow, factor, sampled=False):
+    """The ground truth at 1 / factor, resized as the loss resizes it (or `sampled`), then as the output is."""
     height, width = scene_flow.shape[:2]
-    low = cv2.resize(scene_flow, (width // factor, height // factor), interpolation=cv2.INTER_LINEAR)
+    if sampled:
+        low = scene_flow[factor // 2::factor, factor // 2::factor][: height // factor, : width // factor]
+    else:
+        low = cv2.resize(scene_flow, (width // factor, height // factor), interpolation=cv2.INTER_LINEAR)
     return cv2.resize(low, (width, height), interpolation=cv2.INTER_LINEAR)
 
 
@@ -106,10 +112,11 @@ def main():
           f"> {JUMP_PIXELS:g} px ({shares} of one)")
     rows = {}
     for factor in args.factors:
-        tally = Tally()
-        for sample, near in zip(samples, bands):
-            tally.update(sample, floor_estimate(sample[GT_SCENE_FLOW], factor), near)
-        rows[f"floor at 1/{factor}"] = tally.row()
+        for sampled, name in ((False, "floor"), (True, "sampled")):
+            tally = Tally()
+            for sample, near in zip(samples, bands):
+                tally.update(sample, floor_estimate(sample[GT_SCENE_FLOW], factor, sampled), near)
+            rows[f"{name} at 1/{factor}"] = tally.row()
     if args.weights:
         from pwoc3d_keras.inference.predictor import Predictor
         from pwoc3d_keras.models import load_pwoc3d
