@@ -40,7 +40,8 @@ def add_parser(subparsers):
     parser.add_argument("--output", help="output folder (default runs/RECIPE)")
     parser.add_argument("--epochs", type=whole_number, help="epochs (default: the recipe's)")
     parser.add_argument("--steps-per-epoch", type=whole_number,
-                        help="steps per epoch (default: the recipe's, or one pass)")
+                        help="steps per epoch (default: the recipe's, times the recipe's budgets that "
+                             "--time-budget holds when the run follows it, or one pass)")
     parser.add_argument("--batch-size", type=whole_number, help="batch size (default: the recipe's)")
     parser.add_argument("--weights", help="initial weights: .keras, .weights.h5 or an authors' checkpoint")
     parser.add_argument("--variant", default="full", choices=VARIANTS,

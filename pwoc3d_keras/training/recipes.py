@@ -216,6 +216,23 @@ class TrainingRecipe:
             stage_one = None if epochs < 2 else min(epochs - 1, max(1, round(stage_one * factor)))
         return dataclasses.replace(self, epochs=epochs, boundary_epochs=boundaries, stage_one_epochs=stage_one)
 
+    def for_budget(self, seconds):
+        """This recipe for a run that follows a budget of `seconds`: its epochs lengthened with the budget.
+
+        Every epoch ends with a validation and a backup, about 8 % of an
+        epoch of the synthetic recipe's 100 steps on 2 cores
+        (`benchmarks/epoch_end.py`). `steps_per_epoch` is multiplied by the
+        number of the recipe's own budgets (`time_budget_minutes`) that
+        `seconds` holds, rounded, at least 1, so that a run N times as long
+        ends about as many epochs as the recipe's own rather than N times as
+        many. A recipe without a budget or a fixed epoch length is returned
+        as it is.
+        """
+        if self.time_budget_minutes is None or self.steps_per_epoch is None:
+            return self
+        budgets = max(1, round(seconds / (60.0 * self.time_budget_minutes)))
+        return dataclasses.replace(self, steps_per_epoch=self.steps_per_epoch * budgets)
+
     def rate_at(self, share):
         """The learning rate after `share` (0 to 1) of the schedule, as a Python float.
 

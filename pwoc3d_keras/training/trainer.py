@@ -273,7 +273,9 @@ def _run_recipe(recipe, overrides, variant, staged, weights, time_budget):
 
     Checked against the run's options. A recipe sized to a time budget
     follows `time_budget` when one is given and the epochs are not
-    (`budget_schedule.py`); given epochs, it is scaled to them as a whole.
+    (`budget_schedule.py`), its epochs lengthened with the budget unless
+    `steps_per_epoch` is given (`TrainingRecipe.for_budget`); given epochs,
+    it is scaled to them as a whole.
     """
     overrides = {key: value for key, value in overrides.items() if value is not None}
     if not isinstance(recipe, TrainingRecipe):
@@ -282,6 +284,8 @@ def _run_recipe(recipe, overrides, variant, staged, weights, time_budget):
     if recipe.time_budget_minutes is not None and "epochs" in overrides:
         recipe = recipe.with_epochs(overrides.pop("epochs"))
     recipe = dataclasses.replace(recipe, **overrides)
+    if follow_budget and "steps_per_epoch" not in overrides:
+        recipe = recipe.for_budget(time_budget)
     if variant not in VARIANTS:
         raise PWOC3DError(f"unknown variant {variant!r}; choose one of {VARIANTS}")
     if staged is None:

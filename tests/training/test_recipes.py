@@ -1,5 +1,7 @@
 """Training recipes: the authors' recipes as stated in the reference, and their schedules."""
 
+import dataclasses
+
 import keras
 import pytest
 
@@ -141,3 +143,16 @@ def test_the_synthetic_recipe_stages_and_leaves_out_the_photometric_augmentation
     assert not (recipe.augment or recipe.temporal_flip)
     assert (recipe.optimizer, recipe.schedule) == ("adamw", "warmup_cosine")
     assert not (RECIPES["flyingthings3d"].staged or RECIPES["kitti"].staged)
+
+
+def test_a_longer_budget_lengthens_the_epochs_by_the_recipes_budgets_it_holds():
+    recipe = RECIPES["synthetic"]
+    own = 60.0 * recipe.time_budget_minutes
+    steps = recipe.steps_per_epoch
+    # Rounded to whole budgets, at least one: 60 minutes hold 8.5 seven times (7.06).
+    assert [recipe.for_budget(seconds).steps_per_epoch for seconds in (60.0, own, 1.4 * own, 1.6 * own, 3600.0)] == [
+        steps, steps, steps, 2 * steps, 7 * steps]
+    assert recipe.for_budget(3600.0) == dataclasses.replace(recipe, steps_per_epoch=7 * steps)
+    # Recipes counted in epochs, or in passes over their split, keep theirs.
+    assert RECIPES["kitti"].for_budget(3600.0) == RECIPES["kitti"]
+    assert dataclasses.replace(recipe, steps_per_epoch=None).for_budget(3600.0).steps_per_epoch is None

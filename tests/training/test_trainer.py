@@ -296,7 +296,10 @@ def test_the_recipe_decides_staging_and_a_sized_recipe_follows_the_budget_unless
     # A loss on the true masks trains the occlusion estimators from the first step: not staged unless asked.
     assert _run_recipe("synthetic", {"occlusion_loss_weight": 3.0}, "full", None, None, None)[1] is False
     assert _run_recipe("synthetic", {"occlusion_loss_weight": 3.0}, "full", True, None, None)[1] is True
-    assert _run_recipe("synthetic", {}, "full", None, None, 1200.0) == (synthetic, True, True)
+    # 20 minutes hold the recipe's 8.5 about twice: epochs of twice its steps, unless steps are given.
+    assert _run_recipe("synthetic", {}, "full", None, None, 1200.0) == (synthetic.for_budget(1200.0), True, True)
+    assert synthetic.for_budget(1200.0).steps_per_epoch == 2 * synthetic.steps_per_epoch
+    assert _run_recipe("synthetic", {"steps_per_epoch": 30}, "full", None, None, 1200.0)[0].steps_per_epoch == 30
     fixed, _, follows = _run_recipe("synthetic", {"epochs": 3}, "full", None, None, 600.0)
     assert fixed == synthetic.with_epochs(3) and (fixed.stage_one_epochs, fixed.boundary_epochs) == (2, (0,))
     assert not follows
