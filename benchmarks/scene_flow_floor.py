@@ -1,4 +1,4 @@
-"""The lowest SF outlier rate a level-2 estimate can score, and where a model's outliers lie.
+"""The SF outlier rate of a perfectly trained level-2 estimate, and where a model's outliers lie.
 
 The network estimates the scene flow at level 2 (a quarter of the input size
 per axis) and resizes it bilinearly to the input (`inference.predictor`), so an
@@ -7,15 +7,16 @@ pixels. For each factor f (4 for level 2) this scores
 
     floor = bilinear_up(bilinear_down(ground truth, 1 / f))
 
-the loss's target at that level (`losses._resize_to`: half-pixel centres, values
-unchanged), brought back as the network's output is: what an estimate that
-learnt the loss perfectly would score on the held-out scenes. It is not a
-bound: the row "sampled" takes each estimate pixel's value from one input
-pixel at its centre instead (no edge is blended), which the loss does not ask
-for. With `--weights`
-it also scores each model and splits its SF outliers by their distance to the
-nearest discontinuity of the ground truth (two neighbours whose u, v, d0 or d1
-differ by more than `JUMP_PIXELS`): within 1 px, within 2 px, farther.
+the loss's target at that level brought back as the network's output is (both
+resizes OpenCV's INTER_LINEAR, which shrinking by a whole factor samples as the
+loss's `resize_bilinear` does: half-pixel centres, no antialiasing, values
+unchanged): what an estimate that learnt the loss perfectly would score on the
+held-out scenes. It is not a bound: the row "sampled" takes each estimate
+pixel's value from the one input pixel at its centre instead, blending no edge,
+which the loss does not ask for. With `--weights` it also scores each model and
+splits its SF outliers by their distance to the nearest discontinuity of the
+ground truth (two neighbours whose u, v, d0 or d1 differ by more than
+`JUMP_PIXELS`): within 1 px, within 2 px, farther.
 
     python benchmarks/scene_flow_floor.py [--factors 4 2] [--weights runs/synthetic/best.weights.h5 ...]
 """
