@@ -28,7 +28,7 @@ import numpy as np
 
 from machine import describe
 from pwoc3d_keras.contract import GT_SCENE_FLOW, GT_VALID, PRED_SCENE_FLOW
-from pwoc3d_keras.evaluation.kitti import component_errors, outliers
+from pwoc3d_keras.evaluation.scene_flow import SceneFlowEvaluator
 from pwoc3d_keras.training.recipes import get_recipe
 from pwoc3d_keras.training.sources import recipe_sources
 
@@ -66,33 +66,27 @@ def floor_estimate(scene_flow, factor, sampled=False):
     return cv2.resize(low, (width, height), interpolation=cv2.INTER_LINEAR)
 
 
-class Tally:
-    """Outlier counts of one estimate over the scenes, overall and per band."""
+def scores(estimates, samples, bands):
+    """One estimate's row: D1, D2, Fl, SF %; SF % within each band and beyond the widest; share of outliers in it.
 
-    def __init__(self):
-        self.counts = {}
-
-    def add(self, key, value):
-        self.counts[key] = self.counts.get(key, 0) + int(value)
-
-    def update(self, sample, estimate, bands):
-        errors = component_errors(sample[GT_SCENE_FLOW], sample[GT_VALID], estimate)
-        valid = errors["SF"][2]
-        self.add("valid", valid.sum())
-        for component in COMPONENTS:
-            self.add(component, (outliers(errors, component) & valid).sum())
-        sf = outliers(errors, "SF") & valid
-        for distance, near in bands.items():
-            self.add(f"valid_{distance}", (valid & near).sum())
-            self.add(f"SF_{distance}", (sf & near).sum())
-
-    def row(self):
-        c, far = self.counts, max(BANDS)
-        cells = [100 * c[component] / c["valid"] for component in COMPONENTS]
-        cells += [100 * c[f"SF_{d}"] / max(c[f"valid_{d}"], 1) for d in BANDS]
-        cells.append(100 * (c["SF"] - c[f"SF_{far}"]) / max(c["valid"] - c[f"valid_{far}"], 1))
-        cells.append(100 * c[f"SF_{far}"] / max(c["SF"], 1))
-        return cells
+    `estimates` yields one (H, W, 4) estimate per sample. One `SceneFlowEvaluator`
+    per band takes the band as its foreground, so that its "_fg" rate is the
+    band's and its "_bg" rate the rest of the frame's.
+    """
+    evaluators = {distance: SceneFlowEvaluator() for distance in BANDS}
+    far = max(BANDS)
+    known = known_in_far = 0
+    for sample, near, estimate in zip(samples, bands, estimates):
+        for distance, evaluator in evaluators.items():
+            evaluator.update(sample[GT_SCENE_FLOW], sample[GT_VALID], estimate, near[distance])
+        valid = np.all(sample[GT_VALID] > 0, axis=-1)
+        known, known_in_far = known + valid.sum(), known_in_far + (valid & near[far]).sum()
+    results = {distance: evaluator.results() for distance, evaluator in evaluators.items()}
+    overall = results[far]
+    share = results[far]["outliers_sf_fg"] * known_in_far / max(overall["outliers_sf"] * known, 1e-12)
+    return ([overall[f"outliers_{component.lower()}"] for component in COMPONENTS]
+            + [results[distance]["outliers_sf_fg"] for distance in BANDS]
+            + [overall["outliers_sf_bg"], 100 * share])
 
 
 def main():
@@ -114,19 +108,16 @@ def main():
     rows = {}
     for factor in args.factors:
         for sampled, name in ((False, "floor"), (True, "sampled")):
-            tally = Tally()
-            for sample, near in zip(samples, bands):
-                tally.update(sample, floor_estimate(sample[GT_SCENE_FLOW], factor, sampled), near)
-            rows[f"{name} at 1/{factor}"] = tally.row()
+            estimates = (floor_estimate(sample[GT_SCENE_FLOW], factor, sampled) for sample in samples)
+            rows[f"{name} at 1/{factor}"] = scores(estimates, samples, bands)
     if args.weights:
         from pwoc3d_keras.inference.predictor import Predictor
         from pwoc3d_keras.models import load_pwoc3d
 
         for path in args.weights:
-            predictor, tally = Predictor(load_pwoc3d(path)), Tally()
-            for sample, near in zip(samples, bands):
-                tally.update(sample, predictor.predict_batch([sample])[0][PRED_SCENE_FLOW], near)
-            rows[path] = tally.row()
+            predictor = Predictor(load_pwoc3d(path))
+            estimates = (predictor.predict_batch([sample])[0][PRED_SCENE_FLOW] for sample in samples)
+            rows[path] = scores(estimates, samples, bands)
     far = max(BANDS)
     headers = [f"{component} %" for component in COMPONENTS]
     headers += [f"SF % <= {d} px" for d in BANDS] + [f"SF % > {far} px", f"outliers <= {far} px %"]
